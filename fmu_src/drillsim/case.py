@@ -1,0 +1,240 @@
+"""Case files (TOML, oilfield units in the key names): schema, defaults, validation, loading.
+
+Every key has a default (thesis values where the thesis gives one) listed in ``SCHEMA``; an
+unknown key, a wrong type or a value out of its physical range raises DrillsimError naming
+the file and the ``section.key``. ``Case`` holds the checked values; ``Case.value(sec, key)``
+reads them and ``Case.with_overrides`` makes a modified copy (used by sweeps and tests).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import DrillsimError
+from .resources import resolve
+
+
+@dataclass(frozen=True)
+class Key:
+    """One case-file key: default, type, allowed range (inclusive unless open) and meaning."""
+
+    default: Any
+    kind: type | tuple[type, ...]
+    lo: float | None = None
+    hi: float | None = None
+    doc: str = ""
+    lo_open: bool = False
+
+
+NUM = (int, float)
+INF = math.inf
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "well": {
+        "survey": Key("vertical", str, doc="survey CSV (path relative to the case, or bundled)"),
+        "casing_shoe_md_ft": Key(0.0, NUM, 0, 1e6, "casing shoe MD; above it `friction.cased`"),
+        "hole_depth_ft": Key(None, NUM, 0, 1e6, "hole depth at start (default: the bit depth)"),
+    },
+    "string": {
+        "components": Key(None, (str, list), doc="string CSV, or a list of component tables"),
+        "bit_depth_ft": Key(None, NUM, 1, 1e6, "bit depth; drill pipe is fitted to reach it"),
+        "element_length_ft": Key(30.0, NUM, 0.5, 1000, "target element length (one joint)"),
+        "youngs_modulus_psi": Key(30e6, NUM, 1e5, 1e9, "E of steel"),
+        "shear_modulus_psi": Key(11.5e6, NUM, 1e5, 1e9, "G of steel"),
+        "steel_density_lb_per_ft3": Key(490.0, NUM, 100, 2000, "steel density"),
+        "include_internal_mud_mass": Key(False, bool, doc="add the mud inside the pipe to inertia"),
+    },
+    "fluid": {
+        "mud_weight_ppg": Key(10.0, NUM, 0, 25, "mud density (buoyancy)"),
+    },
+    "friction": {
+        "cased": Key(0.1, NUM, 0, 2, "friction factor above the casing shoe (thesis: 0.1)"),
+        "open_hole": Key(0.3, NUM, 0, 2, "friction factor below the shoe (thesis: 0.3)"),
+        "static_to_kinetic_ratio": Key(1.0, NUM, 1, 5, "Stribeck μ_s/μ_k (1 = plain Coulomb)"),
+        "stribeck_velocity_ft_per_s": Key(0.1, NUM, 0, 100, "Stribeck speed v_s", lo_open=True),
+        "intervals": Key([], list, doc="[[top_md_ft, bottom_md_ft, mu], ...] overrides by MD"),
+    },
+    "bit": {
+        "aggressiveness": Key(1.2, NUM, 0, 5, "μ_b, TOB = μ_b·WOB·D/3 (aggressive PDC in shale)"),
+        "diameter_in": Key(None, NUM, 1, 40, "bit diameter (default: the bit component's OD)"),
+        "cutting_threshold_rpm": Key(60 / (2 * math.pi), NUM, 0, 1000,
+                                     "bit speed above which it cuts (thesis: 1 rad/s)"),
+    },
+    "formation": {
+        "compressive_strength_psi": Key(10000.0, NUM, 100, 1e6, "CSF", lo_open=True),
+        "stiffness_lbf_per_in": Key(5e5, NUM, 1e2, 1e9,
+                                    "bit/rock contact stiffness (assumed; not in the thesis)"),
+    },
+    "motor": {
+        "lobes": Key("7/8", str, doc="rotor/stator lobes, e.g. '7/8' (i_m = 7/8)"),
+        "stages": Key(3.7, NUM, 0.5, 20, "number of stages"),
+        "max_differential_psi": Key(None, NUM, 10, 1e5,
+                                    "stall differential pressure (default 270 psi per stage)"),
+        "housing_od_in": Key(None, NUM, 1, 20, "D_h (default: the motor component's OD)"),
+        "pitch_in": Key(None, NUM, 0.5, 200, "p_h (default: 2 × housing OD, typical)"),
+        "efficiency": Key(0.8, NUM, 0.05, 1, "η in the torque formula"),
+    },
+    "rig": {
+        "block_weight_lbf": Key(50000.0, NUM, 0, 1e7, "travelling block + hook + top drive"),
+        "top_drive_inertia_lbm_ft2": Key(25000.0, NUM, 0, 1e8, "top-drive rotating inertia"),
+        "max_hook_load_lbf": Key(1.0e6, NUM, 1, 1e8, "draw-works capacity (PI output limit)"),
+        "top_drive_torque_limit_ftlbf": Key(40000.0, NUM, 1, 1e7, "top-drive torque limit"),
+    },
+    "damping": {
+        "rayleigh_alpha_per_s": Key(0.01, NUM, 0, 1e3, "α_c in C = α_c M + β_c K (thesis 0.01)"),
+        "rayleigh_beta_s": Key(0.01, NUM, 0, 10, "β_c in C = α_c M + β_c K (thesis 0.01)"),
+    },
+    "solver": {
+        "dt_s": Key(0.001, NUM, 1e-6, 0.1, "Newmark time step", lo_open=True),
+        "output_interval_s": Key(0.05, NUM, 1e-4, 100, "time-series output interval"),
+        "control_interval_s": Key(0.01, NUM, 1e-4, 10, "controller sample time (PLC scan)"),
+        "end_time_s": Key(None, NUM, 0, 1e7, "run length (default: last schedule row + 10 s)"),
+        "max_iterations": Key(60, int, 1, 10000, "friction active-set iterations per step"),
+    },
+    "controllers": {
+        "hoist_bandwidth_rad_s": Key(2.0, NUM, 0.01, 100, "draw-works PI closed-loop bandwidth"),
+        "top_drive_bandwidth_rad_s": Key(5.0, NUM, 0.01, 500, "top-drive PI bandwidth"),
+        "hoist_kp": Key(None, NUM, 0, 1e12, "override the tuned draw-works kp [N/(m/s)]"),
+        "hoist_ti_s": Key(None, NUM, 0, 1e6, "override the tuned draw-works Ti", lo_open=True),
+        "top_drive_kp": Key(None, NUM, 0, 1e12, "override the tuned top-drive kp [N·m/(rad/s)]"),
+        "top_drive_ti_s": Key(None, NUM, 0, 1e6, "override the tuned top-drive Ti", lo_open=True),
+        "tool_face_dead_time_s": Key(None, NUM, 0, 1e4, "tool-face controller T_d"),
+        "tool_face_time_constant_s": Key(None, NUM, 0, 1e4, "tool-face controller τ"),
+    },
+    "mwd": {
+        "update_period_s": Key(20.0, NUM, 0, 1e4, "tool-face update period", lo_open=True),
+        "latency_s": Key(5.0, NUM, 0, 1e4, "delay before an update arrives at surface"),
+        "tool_face_offset_deg": Key(0.0, NUM, -360, 360, "scribe offset"),
+    },
+    "schedule": {
+        "columns": Key(["time_s", "rop_ft_per_h", "top_drive_rpm", "flow_gpm"], list,
+                       doc="set-point columns (time_s first)"),
+        "rows": Key([[0.0, 0.0, 0.0, 0.0]], list, doc="set points, held until the next row"),
+        "file": Key(None, str, doc="a schedule CSV instead of columns/rows"),
+    },
+    "meta": {
+        "title": Key("", str, doc="free text"),
+        "description": Key("", str, doc="free text"),
+        "thesis_reference": Key("", str, doc="which thesis experiment this case reproduces"),
+    },
+}
+OPTIONAL_SECTIONS = {"motor"}
+
+
+def _check_value(key: Key, value: Any, source: str, where: str) -> Any:
+    if isinstance(value, bool) and key.kind is not bool:
+        raise DrillsimError(f"expected {_kind_name(key.kind)}, got a boolean", source, where)
+    if not isinstance(value, key.kind):
+        raise DrillsimError(f"expected {_kind_name(key.kind)}, got {type(value).__name__} "
+                            f"{value!r}", source, where)
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(value):
+            raise DrillsimError(f"must be finite, got {value}", source, where)
+        if key.lo is not None and (value < key.lo or (key.lo_open and value == key.lo)):
+            op = ">" if key.lo_open else ">="
+            raise DrillsimError(f"must be {op} {key.lo:g}, got {value:g}", source, where)
+        if key.hi is not None and value > key.hi:
+            raise DrillsimError(f"must be <= {key.hi:g}, got {value:g}", source, where)
+        if key.kind == NUM:
+            value = float(value)
+    return value
+
+
+def _kind_name(kind: type | tuple[type, ...]) -> str:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    names = {"int": "a number", "float": "a number", "str": "a string", "list": "a list",
+             "bool": "true/false"}
+    return " or ".join(dict.fromkeys(names.get(k.__name__, k.__name__) for k in kinds))
+
+
+@dataclass
+class Case:
+    """A validated case: ``values[section][key]`` in the file's oilfield units, plus where from."""
+
+    values: dict[str, dict[str, Any]]
+    source: str = "<inline>"
+    folder: Path = field(default_factory=Path.cwd)
+    sections_given: frozenset[str] = frozenset()
+
+    def value(self, section: str, key: str) -> Any:
+        return self.values[section][key]
+
+    @property
+    def has_motor(self) -> bool:
+        return "motor" in self.sections_given
+
+    def with_overrides(self, overrides: dict[str, Any]) -> Case:
+        """A copy with ``{"section.key": value}`` replaced (validated like the file)."""
+        raw = copy.deepcopy(self.raw_given)
+        for dotted, value in overrides.items():
+            section, _, key = dotted.partition(".")
+            if not key:
+                raise DrillsimError("override must be written section.key", where=dotted)
+            raw.setdefault(section, {})[key] = value
+        return parse_case(raw, self.source, self.folder)
+
+    raw_given: dict[str, Any] = field(default_factory=dict)
+
+
+def parse_case(raw: dict[str, Any], source: str = "<inline>", folder: Path | None = None) -> Case:
+    """Check a parsed TOML mapping against SCHEMA and fill in defaults."""
+    folder = folder or Path.cwd()
+    values: dict[str, dict[str, Any]] = {}
+    for section, content in raw.items():
+        if section not in SCHEMA:
+            raise DrillsimError(f"unknown section [{section}]; known: {', '.join(SCHEMA)}",
+                                source, f"[{section}]")
+        if not isinstance(content, dict):
+            raise DrillsimError("must be a table", source, f"[{section}]")
+        for key in content:
+            if key not in SCHEMA[section]:
+                known = ", ".join(SCHEMA[section])
+                raise DrillsimError(f"unknown key; known keys of [{section}]: {known}",
+                                    source, f"{section}.{key}")
+    for section, keys in SCHEMA.items():
+        given = raw.get(section, {})
+        values[section] = {}
+        for name, key in keys.items():
+            if name in given:
+                values[section][name] = _check_value(key, given[name], source,
+                                                     f"{section}.{name}")
+            else:
+                values[section][name] = copy.deepcopy(key.default)
+    if values["string"]["components"] is None:
+        raise DrillsimError("a drill string is required (a CSV name or component tables)",
+                            source, "string.components")
+    if values["friction"]["static_to_kinetic_ratio"] < 1.0:
+        raise DrillsimError("must be >= 1", source, "friction.static_to_kinetic_ratio")
+    return Case(values=values, source=source, folder=folder,
+                sections_given=frozenset(raw), raw_given=copy.deepcopy(raw))
+
+
+def load_case(name: str | Path) -> Case:
+    """Read a case TOML (a path, or the name of a bundled example)."""
+    path = resolve(name, "case")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+    except tomllib.TOMLDecodeError as exc:
+        raise DrillsimError(f"not valid TOML ({exc})", str(path)) from None
+    except UnicodeDecodeError:
+        raise DrillsimError("not UTF-8 text", str(path)) from None
+    return parse_case(raw, str(path), path.parent)
+
+
+def schema_markdown() -> str:
+    """The case-file reference (every key, its default and range) as a Markdown table."""
+    lines = ["| key | default | range | meaning |", "|---|---|---|---|"]
+    for section, keys in SCHEMA.items():
+        for name, key in keys.items():
+            rng = ""
+            if key.lo is not None or key.hi is not None:
+                lo = "" if key.lo is None else f"{'(' if key.lo_open else '['}{key.lo:g}"
+                hi = "" if key.hi is None else f"{key.hi:g}]"
+                rng = f"{lo}, {hi}"
+            lines.append(f"| `{section}.{name}` | `{key.default!r}` | {rng} | {key.doc} |")
+    return "\n".join(lines)

@@ -1,0 +1,250 @@
+"""Drill-string components (top to bottom) and their finite-element discretization.
+
+SI inside. Components come from a CSV (``component,length_ft,od_in,id_in,contact_in[,joints]``)
+or from inline case-file tables. Nodes sit at element ends (tool joints); node 0 is the top of
+the string (the top drive), the last node is the bit (bottom of the motor housing).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DrillsimError
+from .units import FT, IN
+
+PIPE_TYPES = {"drill_pipe"}
+MOTOR_TYPES = {"motor", "bent_housing_motor", "mud_motor", "pdm"}
+BIT_TYPES = {"bit", "pdc_bit", "roller_cone_bit", "tricone_bit"}
+COMPONENT_TYPES = PIPE_TYPES | MOTOR_TYPES | BIT_TYPES | {
+    "hwdp", "drill_collar", "crossover", "flex_nonmag_collar", "nonmag_collar", "pulser_sub",
+    "mwd_tool", "lwd_tool", "pony_collar", "stabilizer", "jar", "shock_sub", "float_sub",
+    "bit_sub", "reamer", "agitator", "sub",
+}
+REQUIRED_COLUMNS = ("component", "length_ft", "od_in", "id_in", "contact_in")
+
+
+@dataclass(frozen=True)
+class Component:
+    """One string component. Lengths and diameters in m; ``contact_m`` is the tool-joint diameter."""
+
+    kind: str
+    length_m: float
+    od_m: float
+    id_m: float
+    contact_m: float
+    joints: int | None = None
+
+    @property
+    def area_m2(self) -> float:
+        """Steel cross-section A = π/4 (OD² − ID²)."""
+        return math.pi / 4.0 * (self.od_m**2 - self.id_m**2)
+
+    @property
+    def polar_moment_m4(self) -> float:
+        """Polar second moment of area J = π/32 (OD⁴ − ID⁴)."""
+        return math.pi / 32.0 * (self.od_m**4 - self.id_m**4)
+
+
+def _number(text: str, source: str, where: str, name: str, default: float | None = None) -> float:
+    text = text.strip()
+    if text == "":
+        if default is None:
+            raise DrillsimError(f"{name} is empty", source, where)
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        raise DrillsimError(f"{name} {text!r} is not a number", source, where) from None
+    if not math.isfinite(value):
+        raise DrillsimError(f"{name} must be finite, got {text!r}", source, where)
+    return value
+
+
+def make_component(
+    kind: str,
+    length_ft: float,
+    od_in: float,
+    id_in: float,
+    contact_in: float | None,
+    joints: int | None,
+    source: str,
+    where: str,
+) -> Component:
+    """Validate one component given in oilfield units and return it in SI."""
+    kind = kind.strip().lower()
+    if kind not in COMPONENT_TYPES:
+        raise DrillsimError(
+            f"unknown component type {kind!r}; known: {', '.join(sorted(COMPONENT_TYPES))}",
+            source, where,
+        )
+    for name, value in (("length_ft", length_ft), ("od_in", od_in), ("id_in", id_in)):
+        if not math.isfinite(value):
+            raise DrillsimError(f"{name} must be finite, got {value}", source, where)
+    if length_ft < 0:
+        raise DrillsimError(f"length_ft must be >= 0, got {length_ft}", source, where)
+    if od_in <= 0:
+        raise DrillsimError(f"od_in must be > 0, got {od_in}", source, where)
+    if id_in < 0:
+        raise DrillsimError(f"id_in must be >= 0, got {id_in}", source, where)
+    if id_in >= od_in:
+        raise DrillsimError(f"id_in ({id_in}) must be smaller than od_in ({od_in})", source, where)
+    if contact_in is None:
+        contact_in = od_in
+    if not math.isfinite(contact_in) or contact_in < 0:
+        raise DrillsimError(f"contact_in must be finite and >= 0, got {contact_in}", source, where)
+    if joints is not None and joints < 0:
+        raise DrillsimError(f"joints must be >= 0, got {joints}", source, where)
+    return Component(kind, length_ft * FT, od_in * IN, id_in * IN, contact_in * IN, joints)
+
+
+def load_string_csv(path: Path) -> list[Component]:
+    """Read components (top to bottom) from a CSV; errors name the file, line and rule."""
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DrillsimError(f"not UTF-8 text ({exc.reason})", source) from None
+    except OSError as exc:
+        raise DrillsimError(f"cannot read file ({exc.strerror})", source) from None
+    lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise DrillsimError("no header and no components", source)
+    header_no, header_line = lines[0]
+    header = [h.strip().lower() for h in next(csv.reader(io.StringIO(header_line)))]
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise DrillsimError(f"missing column(s) {', '.join(missing)} (header: {header_line!r})",
+                            source, f"line {header_no}")
+    col = {name: header.index(name) for name in header}
+    components: list[Component] = []
+    for no, line in lines[1:]:
+        where = f"line {no}"
+        cells = next(csv.reader(io.StringIO(line)))
+        if len(cells) < len(header):
+            cells = cells + [""] * (len(header) - len(cells))
+        if len(cells) > len(header):
+            raise DrillsimError(f"{len(cells)} fields but the header has {len(header)}",
+                                source, where)
+        contact_text = cells[col["contact_in"]].strip()
+        joints = None
+        if "joints" in col and cells[col["joints"]].strip():
+            joints = int(_number(cells[col["joints"]], source, where, "joints"))
+        components.append(make_component(
+            cells[col["component"]],
+            _number(cells[col["length_ft"]], source, where, "length_ft"),
+            _number(cells[col["od_in"]], source, where, "od_in"),
+            _number(cells[col["id_in"]], source, where, "id_in", default=0.0),
+            None if contact_text == "" else _number(contact_text, source, where, "contact_in"),
+            joints, source, where,
+        ))
+    check_string(components, source)
+    return components
+
+
+def check_string(components: list[Component], source: str) -> None:
+    """Rules for a whole string: non-zero length, at most one motor, a bit at the bottom if any."""
+    if not components:
+        raise DrillsimError("the string has no components", source)
+    if sum(c.length_m for c in components) <= 0:
+        raise DrillsimError("total string length is zero", source)
+    bits = [i for i, c in enumerate(components) if c.kind in BIT_TYPES]
+    if len(bits) > 1 or (bits and bits[0] != len(components) - 1):
+        raise DrillsimError("a bit must be the last (bottom) component, and only one", source)
+    if len([c for c in components if c.kind in MOTOR_TYPES and c.length_m > 0]) > 1:
+        raise DrillsimError("at most one motor component", source)
+
+
+def fit_to_bit_depth(components: list[Component], bit_depth_m: float, source: str) -> list[Component]:
+    """Lengthen or shorten the (first) drill pipe so the string's length equals the bit depth."""
+    total = sum(c.length_m for c in components)
+    pipes = [i for i, c in enumerate(components) if c.kind in PIPE_TYPES]
+    if abs(total - bit_depth_m) < 1e-9:
+        return list(components)
+    if not pipes:
+        raise DrillsimError("string.bit_depth_ft differs from the string length but the string "
+                            "has no drill_pipe to lengthen or shorten", source)
+    i = pipes[0]
+    new_length = components[i].length_m + bit_depth_m - total
+    if new_length < 0:
+        raise DrillsimError(
+            f"string.bit_depth_ft {bit_depth_m / FT:.1f} is shallower than the BHA below the "
+            f"drill pipe ({(total - components[i].length_m) / FT:.1f} ft)", source)
+    out = list(components)
+    out[i] = replace(components[i], length_m=new_length, joints=None)
+    return out
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """The discretized string. Element arrays have n_elem entries, node arrays n_elem + 1.
+
+    ``node_s_m`` is the distance of each node below the top of the string (m, unstretched).
+    Element properties: length, steel area A, polar moment J, OD, ID, component index.
+    ``node_contact_radius_m`` is half the largest contact diameter of the elements at a node.
+    """
+
+    node_s_m: np.ndarray
+    elem_length_m: np.ndarray
+    elem_area_m2: np.ndarray
+    elem_polar_m4: np.ndarray
+    elem_od_m: np.ndarray
+    elem_id_m: np.ndarray
+    elem_component: np.ndarray
+    node_contact_radius_m: np.ndarray
+    components: tuple[Component, ...]
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.node_s_m.size)
+
+
+def discretize(components: list[Component], element_length_m: float) -> Mesh:
+    """Cut each component into ceil(L/L_e) elements, the uppermost one being the short one."""
+    if not (element_length_m > 0 and math.isfinite(element_length_m)):
+        raise DrillsimError(f"element length must be > 0, got {element_length_m}")
+    lengths: list[float] = []
+    comp_of: list[int] = []
+    for ci, comp in enumerate(components):
+        if comp.length_m <= 0:
+            continue
+        n = max(1, math.ceil(comp.length_m / element_length_m - 1e-9))
+        short = comp.length_m - (n - 1) * element_length_m
+        lengths.extend([short] + [element_length_m] * (n - 1))
+        comp_of.extend([ci] * n)
+    elem_len = np.array(lengths)
+    comp_idx = np.array(comp_of, dtype=np.int64)
+    node_s = np.concatenate([[0.0], np.cumsum(elem_len)])
+    od = np.array([components[i].od_m for i in comp_of])
+    idd = np.array([components[i].id_m for i in comp_of])
+    contact = np.array([components[i].contact_m for i in comp_of])
+    node_contact = np.zeros(node_s.size)
+    node_contact[:-1] = contact
+    node_contact[1:] = np.maximum(node_contact[1:], contact)
+    return Mesh(
+        node_s_m=node_s,
+        elem_length_m=elem_len,
+        elem_area_m2=np.pi / 4.0 * (od**2 - idd**2),
+        elem_polar_m4=np.pi / 32.0 * (od**4 - idd**4),
+        elem_od_m=od,
+        elem_id_m=idd,
+        elem_component=comp_idx,
+        node_contact_radius_m=node_contact / 2.0,
+        components=tuple(components),
+    )
+
+
+def bit_component(components: list[Component]) -> Component | None:
+    """The bit, if the string lists one."""
+    return next((c for c in components if c.kind in BIT_TYPES), None)
+
+
+def motor_component(components: list[Component]) -> Component | None:
+    """The mud motor, if the string lists one with a length."""
+    return next((c for c in components if c.kind in MOTOR_TYPES and c.length_m > 0), None)

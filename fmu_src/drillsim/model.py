@@ -1,0 +1,267 @@
+"""Assemble the physical model of a case: mesh, matrices, loads, friction and bit/motor data.
+
+Everything here is SI and constant in time, except the along-hole geometry that
+``Model.geometry(md)`` recomputes for the nodes' current measured depths.
+
+Matrices are tridiagonal per DOF family (axial u, torsional θ), stored as ``(diag, off)`` with
+``off[e]`` the coupling between nodes e and e+1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import drillstring as ds
+from .bit import bit_area
+from .case import Case
+from .errors import DrillsimError
+from .motor import MotorModel
+from .resources import resolve
+from .survey import Trajectory, load_survey
+from .torque_drag import element_geometry
+from .units import FT, IN, LB_PER_FT3, LBF, LBF_PER_IN, LBM_FT2, PPG, PSI, RPM, G
+
+
+@dataclass(frozen=True)
+class Tridiagonal:
+    """A symmetric tridiagonal matrix: ``diag`` (n), ``off`` (n − 1)."""
+
+    diag: np.ndarray
+    off: np.ndarray
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        y = self.diag * x
+        y[:-1] += self.off * x[1:]
+        y[1:] += self.off * x[:-1]
+        return y
+
+    def dense(self) -> np.ndarray:
+        return np.diag(self.diag) + np.diag(self.off, 1) + np.diag(self.off, -1)
+
+    def __add__(self, other: Tridiagonal) -> Tridiagonal:
+        return Tridiagonal(self.diag + other.diag, self.off + other.off)
+
+    def scaled(self, factor: float) -> Tridiagonal:
+        return Tridiagonal(self.diag * factor, self.off * factor)
+
+
+def assemble(k_elem: np.ndarray, m_elem: np.ndarray) -> tuple[Tridiagonal, Tridiagonal]:
+    """Two-node linear elements: K_e = k·[[1,−1],[−1,1]], consistent M_e = m/6·[[2,1],[1,2]]."""
+    n = k_elem.size + 1
+    kd = np.zeros(n)
+    md = np.zeros(n)
+    kd[:-1] += k_elem
+    kd[1:] += k_elem
+    md[:-1] += m_elem / 3.0
+    md[1:] += m_elem / 3.0
+    return Tridiagonal(kd, -k_elem.copy()), Tridiagonal(md, m_elem / 6.0)
+
+
+@dataclass
+class Model:
+    """The assembled drill-string model of one case (SI)."""
+
+    case: Case
+    trajectory: Trajectory
+    mesh: ds.Mesh
+    bit_depth_m: float
+    hole_depth_m: float
+    casing_shoe_md_m: float
+    # element stiffnesses (EA/L, GJ/L) and matrices per family
+    ka_elem: np.ndarray
+    kt_elem: np.ndarray
+    mass_axial: Tridiagonal
+    stiff_axial: Tridiagonal
+    mass_torsion: Tridiagonal
+    stiff_torsion: Tridiagonal
+    rayleigh_alpha: float
+    rayleigh_beta: float
+    # loads
+    elem_buoyed_weight_n: np.ndarray
+    block_mass_kg: float
+    top_drive_inertia_kgm2: float
+    # friction
+    mu_kinetic_intervals: list[tuple[float, float, float]]
+    mu_cased: float
+    mu_open: float
+    static_ratio: float
+    stribeck_velocity_m_s: float
+    # bit and formation
+    bit_diameter_m: float
+    bit_aggressiveness: float
+    bit_area_m2: float
+    compressive_strength_pa: float
+    rock_stiffness_n_m: float
+    cutting_threshold_rad_s: float
+    motor: MotorModel | None
+    tool_face_offset_deg: float
+
+    @property
+    def n_nodes(self) -> int:
+        return self.mesh.n_nodes
+
+    @property
+    def string_length_m(self) -> float:
+        return float(self.mesh.node_s_m[-1])
+
+    def damping(self, mass: Tridiagonal, stiff: Tridiagonal) -> Tridiagonal:
+        """Rayleigh damping C = α_c M + β_c K."""
+        return mass.scaled(self.rayleigh_alpha) + stiff.scaled(self.rayleigh_beta)
+
+    def geometry(self, node_md_m: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(ΔI, ΔA, sin Ī, cos Ī) per element for nodes at the given measured depths."""
+        inc, azi, _ = self.trajectory.at(np.clip(node_md_m, self.trajectory.md_m[0], None))
+        return element_geometry(inc, azi)
+
+    def friction_factors(self, node_md_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(μ_kinetic, μ_static) per node: cased above the shoe, open hole below, intervals win."""
+        mu = np.where(node_md_m < self.casing_shoe_md_m, self.mu_cased, self.mu_open)
+        for top, bottom, value in self.mu_kinetic_intervals:
+            mu = np.where((node_md_m >= top) & (node_md_m < bottom), value, mu)
+        return mu, mu * self.static_ratio
+
+    def gravity_axial_n(self, cos_inc_mean: np.ndarray) -> np.ndarray:
+        """Nodal axial gravity (downhole +): W_b cos Ī half to each end node, block at node 0."""
+        f = np.zeros(self.n_nodes)
+        w = self.elem_buoyed_weight_n * cos_inc_mean
+        f[:-1] += 0.5 * w
+        f[1:] += 0.5 * w
+        f[0] += self.block_mass_kg * G
+        return f
+
+
+def _components(case: Case) -> list[ds.Component]:
+    spec = case.value("string", "components")
+    if isinstance(spec, str):
+        return ds.load_string_csv(resolve(spec, "string", case.folder))
+    comps = []
+    for i, row in enumerate(spec):
+        where = f"string.components[{i}]"
+        if not isinstance(row, dict):
+            raise DrillsimError("each component must be a table", case.source, where)
+        unknown = set(row) - {"component", "length_ft", "od_in", "id_in", "contact_in", "joints"}
+        if unknown:
+            raise DrillsimError(f"unknown key(s) {', '.join(sorted(unknown))}", case.source, where)
+        try:
+            comps.append(ds.make_component(
+                str(row["component"]), float(row["length_ft"]), float(row["od_in"]),
+                float(row.get("id_in", 0.0)),
+                None if row.get("contact_in") is None else float(row["contact_in"]),
+                None if row.get("joints") is None else int(row["joints"]), case.source, where))
+        except KeyError as exc:
+            raise DrillsimError(f"missing key {exc.args[0]}", case.source, where) from None
+        except (TypeError, ValueError):
+            raise DrillsimError("values must be numbers", case.source, where) from None
+    ds.check_string(comps, case.source)
+    return comps
+
+
+def build_model(case: Case) -> Model:
+    """Turn a validated case into the assembled SI model."""
+    v = case.values
+    src = case.source
+    traj = load_survey(v["well"]["survey"], relative_to=case.folder)
+    comps = _components(case)
+    if v["string"]["bit_depth_ft"] is not None:
+        comps = ds.fit_to_bit_depth(comps, v["string"]["bit_depth_ft"] * FT, src)
+    mesh = ds.discretize(comps, v["string"]["element_length_ft"] * FT)
+    bit_depth = float(mesh.node_s_m[-1])
+    hole = v["well"]["hole_depth_ft"]
+    hole_depth = bit_depth if hole is None else hole * FT
+    if hole_depth < bit_depth - 1e-9:
+        raise DrillsimError(f"hole depth {hole_depth / FT:.1f} ft is above the bit "
+                            f"({bit_depth / FT:.1f} ft)", src, "well.hole_depth_ft")
+
+    e_mod = v["string"]["youngs_modulus_psi"] * PSI
+    g_mod = v["string"]["shear_modulus_psi"] * PSI
+    rho = v["string"]["steel_density_lb_per_ft3"] * LB_PER_FT3
+    rho_mud = v["fluid"]["mud_weight_ppg"] * PPG
+    if rho_mud >= rho:
+        raise DrillsimError("mud is as dense as steel: the string would float", src,
+                            "fluid.mud_weight_ppg")
+    length = mesh.elem_length_m
+    area, polar = mesh.elem_area_m2, mesh.elem_polar_m4
+    ka = e_mod * area / length
+    kt = g_mod * polar / length
+    mass_a = rho * area * length
+    inertia_t = rho * polar * length
+    if v["string"]["include_internal_mud_mass"]:
+        inner_area = math.pi / 4 * mesh.elem_id_m**2
+        mass_a = mass_a + rho_mud * inner_area * length
+        inertia_t = inertia_t + rho_mud * math.pi / 32 * mesh.elem_id_m**4 * length
+    stiff_a, mass_ax = assemble(ka, mass_a)
+    stiff_t, mass_to = assemble(kt, inertia_t)
+    block_mass = v["rig"]["block_weight_lbf"] * LBF / G
+    j_td = v["rig"]["top_drive_inertia_lbm_ft2"] * LBM_FT2
+    mass_ax.diag[0] += block_mass
+    mass_to.diag[0] += j_td
+    buoyancy = 1.0 - rho_mud / rho
+
+    intervals = []
+    for i, row in enumerate(v["friction"]["intervals"]):
+        where = f"friction.intervals[{i}]"
+        if (not isinstance(row, list) or len(row) != 3
+                or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in row)):
+            raise DrillsimError("must be [top_md_ft, bottom_md_ft, mu]", src, where)
+        top, bottom, mu = row
+        if not bottom > top or not 0 <= mu <= 2:
+            raise DrillsimError("needs bottom > top and 0 <= mu <= 2", src, where)
+        intervals.append((top * FT, bottom * FT, float(mu)))
+
+    bit_comp = ds.bit_component(comps)
+    d_bit_in = v["bit"]["diameter_in"]
+    if d_bit_in is None:
+        if bit_comp is None:
+            raise DrillsimError("no bit component in the string: give bit.diameter_in", src,
+                                "bit.diameter_in")
+        d_bit = bit_comp.od_m
+    else:
+        d_bit = d_bit_in * IN
+
+    motor = None
+    if case.has_motor:
+        mv = v["motor"]
+        motor_comp = ds.motor_component(comps)
+        d_h = mv["housing_od_in"]
+        if d_h is None:
+            if motor_comp is None:
+                raise DrillsimError("no motor component in the string: give "
+                                    "motor.housing_od_in", src, "motor.housing_od_in")
+            d_h = motor_comp.od_m / IN
+        pitch = mv["pitch_in"] if mv["pitch_in"] is not None else 2.0 * d_h
+        stall = mv["max_differential_psi"]
+        stall = 270.0 * mv["stages"] if stall is None else stall
+        motor = MotorModel.from_field(mv["lobes"], d_h, pitch, mv["efficiency"], stall, src)
+
+    return Model(
+        case=case, trajectory=traj, mesh=mesh, bit_depth_m=bit_depth, hole_depth_m=hole_depth,
+        casing_shoe_md_m=v["well"]["casing_shoe_md_ft"] * FT,
+        ka_elem=ka, kt_elem=kt, mass_axial=mass_ax, stiff_axial=stiff_a,
+        mass_torsion=mass_to, stiff_torsion=stiff_t,
+        rayleigh_alpha=v["damping"]["rayleigh_alpha_per_s"],
+        rayleigh_beta=v["damping"]["rayleigh_beta_s"],
+        elem_buoyed_weight_n=rho * G * area * length * buoyancy,
+        block_mass_kg=block_mass, top_drive_inertia_kgm2=j_td,
+        mu_kinetic_intervals=intervals, mu_cased=v["friction"]["cased"],
+        mu_open=v["friction"]["open_hole"],
+        static_ratio=v["friction"]["static_to_kinetic_ratio"],
+        stribeck_velocity_m_s=v["friction"]["stribeck_velocity_ft_per_s"] * FT,
+        bit_diameter_m=d_bit, bit_aggressiveness=v["bit"]["aggressiveness"],
+        bit_area_m2=bit_area(d_bit),
+        compressive_strength_pa=v["formation"]["compressive_strength_psi"] * PSI,
+        rock_stiffness_n_m=v["formation"]["stiffness_lbf_per_in"] * LBF_PER_IN,
+        cutting_threshold_rad_s=v["bit"]["cutting_threshold_rpm"] * RPM,
+        motor=motor, tool_face_offset_deg=v["mwd"]["tool_face_offset_deg"],
+    )
+
+
+def model_from(case_or_name: Case | str | Path) -> Model:
+    """Build a model from a Case or a case file name/path."""
+    from .case import load_case
+
+    case = case_or_name if isinstance(case_or_name, Case) else load_case(case_or_name)
+    return build_model(case)

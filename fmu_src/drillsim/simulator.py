@@ -1,0 +1,256 @@
+"""The simulation object: one drill string in one well, advanced by Newmark steps.
+
+``Simulation.step(hook_load_n, top_drive_torque_nm, pump_flow_m3_s, duration_s)`` is what the
+FMU, the standalone runner and the tests call. Inputs are held constant over ``duration_s``
+(split into internal Newmark steps of at most ``dt``). Sign conventions: axial displacement and
+velocity positive downhole; rotation positive clockwise seen from above; tension positive;
+element torque positive when it drives the bit clockwise; hook load upward.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import kernel as kn
+from .case import Case
+from .errors import DrillsimError, SimulationError
+from .model import Model, Tridiagonal, model_from
+
+OUTPUT_NAMES = (
+    "tool_face", "wob", "tob", "surface_torque", "hook_load_measured", "top_drive_speed",
+    "top_drive_angle", "block_velocity", "block_position", "bit_speed", "bit_depth",
+    "hole_depth", "rop", "motor_differential_pressure", "on_bottom", "motor_speed",
+)
+STATE_ARRAYS = ("ua", "va", "aa", "ut", "vt", "at", "fda", "fdt", "sc", "u_geometry")
+GEOMETRY_REFRESH_M = 0.3  # recompute along-hole geometry after nodes move this far
+
+
+class _Factored:
+    """K_eff = K + a₀M + a₁C for one dt, factored (Thomas) per family."""
+
+    def __init__(self, sim: Simulation, dt: float):
+        self.co = kn.newmark_coefficients(dt)
+        a0, a1 = self.co[0], self.co[1]
+        self.ea = sim.stiff_a + sim.mass_a.scaled(a0) + sim.damp_a.scaled(a1)
+        self.et = sim.stiff_t + sim.mass_t.scaled(a0) + sim.damp_t.scaled(a1)
+        n = sim.n
+        self.ea_ipiv, self.ea_cp = np.zeros(n), np.zeros(n)
+        self.et_ipiv, self.et_cp = np.zeros(n), np.zeros(n)
+        kn.factor_tridiagonal(self.ea.diag, self.ea.off, self.ea_ipiv, self.ea_cp)
+        kn.factor_tridiagonal(self.et.diag, self.et.off, self.et_ipiv, self.et_cp)
+
+
+class Simulation:
+    """A drill string started from static equilibrium (hanging in the block, top node held)."""
+
+    def __init__(self, model: Model | Case | str | Path, dt: float | None = None):
+        self.model = model if isinstance(model, Model) else model_from(model)
+        m = self.model
+        case = m.case
+        self.dt = float(dt if dt is not None else case.value("solver", "dt_s"))
+        if not (self.dt > 0 and math.isfinite(self.dt)):
+            raise DrillsimError(f"internal step must be > 0, got {dt}", where="dt")
+        self.n = m.n_nodes
+        self.mass_a, self.stiff_a = m.mass_axial, m.stiff_axial
+        self.mass_t, self.stiff_t = m.mass_torsion, m.stiff_torsion
+        self.damp_a = m.damping(self.mass_a, self.stiff_a)
+        self.damp_t = m.damping(self.mass_t, self.stiff_t)
+        self._factored: dict[float, _Factored] = {}
+        self.radius = m.mesh.node_contact_radius_m.copy()
+        self.par = np.zeros(kn.N_PARAMS)
+        self.wk = np.zeros((kn.N_WORK, self.n))
+        n = self.n
+        self.ua, self.va, self.aa = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.ut, self.vt, self.at = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.stick = np.ones(n, dtype=np.int8)
+        self.fda, self.fdt = np.zeros(n), np.zeros(n)
+        self.sc = np.zeros(kn.N_SCALARS)
+        self._static_equilibrium()
+        self._fill_params()
+
+    # ------------------------------------------------------------------ set-up
+    def _static_equilibrium(self) -> None:
+        """Hang the string from a held top node: K_a u = f_gravity with u₀ = 0, θ = 0."""
+        m = self.model
+        node_s = m.mesh.node_s_m
+        # geometry at the unstretched position first, then once more at the stretched one
+        md = node_s + (m.bit_depth_m - m.string_length_m)
+        for _ in range(2):
+            self._set_geometry(md)
+            fixed = np.zeros(self.n)
+            fixed[0] = 1.0
+            rhs = self.grav.copy()
+            rhs[0] = 0.0
+            u = np.zeros(self.n)
+            kn.solve_masked(self.stiff_a.diag, self.stiff_a.off, 0.0, fixed, rhs, u,
+                            np.zeros(self.n), np.zeros(self.n))
+            self.md_ref = node_s + (m.bit_depth_m - m.string_length_m) - u[-1]
+            md = self.md_ref + u
+        self.ua[:] = u
+        self.u_geometry = u.copy()
+        self.static_hook_load_n = float(np.sum(self.grav))
+        self.sc[kn.S_HOLE] = m.hole_depth_m
+        self.sc[kn.S_CONTACT] = 1.0 if m.hole_depth_m <= m.bit_depth_m + 1e-12 else 0.0
+        self.sc[kn.S_BIT_STICK] = 1.0
+        self.stick[:] = 1
+
+    def _set_geometry(self, node_md_m: np.ndarray) -> None:
+        m = self.model
+        self.d_inc, self.d_azi, self.sin_inc, cos_inc = m.geometry(node_md_m)
+        self.grav = m.gravity_axial_n(cos_inc)
+        self.mu_k, self.mu_s = m.friction_factors(node_md_m)
+        self.weight = m.elem_buoyed_weight_n
+
+    def _fill_params(self) -> None:
+        m = self.model
+        p = self.par
+        p[kn.P_MU_B] = m.bit_aggressiveness
+        p[kn.P_D_BIT] = m.bit_diameter_m
+        p[kn.P_A_BIT] = m.bit_area_m2
+        p[kn.P_CSF] = m.compressive_strength_pa
+        p[kn.P_K_ROCK] = m.rock_stiffness_n_m
+        p[kn.P_THRESHOLD] = m.cutting_threshold_rad_s
+        p[kn.P_MD_REF_BIT] = self.md_ref[-1]
+        p[kn.P_VS] = m.stribeck_velocity_m_s
+        p[kn.P_HAS_MOTOR] = 1.0 if m.motor is not None else 0.0
+        if m.motor is not None:
+            p[kn.P_TORQUE_PER_PA] = m.motor.torque_per_pa
+            p[kn.P_STALL_PA] = m.motor.stall_pa
+        p[kn.P_MAX_ITER] = m.case.value("solver", "max_iterations")
+
+    def _factors(self, dt: float) -> _Factored:
+        key = round(dt, 15)
+        if key not in self._factored:
+            self._factored[key] = _Factored(self, dt)
+        return self._factored[key]
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def time(self) -> float:
+        return float(self.sc[kn.S_TIME])
+
+    def step(self, hook_load_n: float, top_drive_torque_nm: float, pump_flow_m3_s: float = 0.0,
+             duration_s: float | None = None) -> dict[str, float]:
+        """Hold the inputs for ``duration_s`` (default one internal step) and return outputs."""
+        for name, value in (("hook_load", hook_load_n), ("top_drive_torque", top_drive_torque_nm),
+                            ("pump_flow", pump_flow_m3_s)):
+            if not math.isfinite(value):
+                raise DrillsimError(f"input must be finite, got {value}", where=name)
+        if pump_flow_m3_s < 0:
+            raise DrillsimError(f"must be >= 0 (no reverse circulation through the motor), got "
+                                f"{pump_flow_m3_s}", where="pump_flow")
+        duration = self.dt if duration_s is None else float(duration_s)
+        if not (duration > 0 and math.isfinite(duration)):
+            raise DrillsimError(f"step duration must be > 0, got {duration_s}", where="duration")
+        n_steps = max(1, math.ceil(duration / self.dt - 1e-9))
+        fac = self._factors(duration / n_steps)
+        motor = self.model.motor
+        no_load = motor.speed_per_flow * pump_flow_m3_s if motor is not None else 0.0
+        self._refresh_geometry()
+        status = kn.advance(
+            n_steps, fac.co, self.par, float(hook_load_n), float(top_drive_torque_nm), no_load,
+            self.model.ka_elem, self.mass_a.diag, self.mass_a.off, self.damp_a.diag,
+            self.damp_a.off, fac.ea.diag, fac.ea.off, fac.ea_ipiv, fac.ea_cp,
+            self.mass_t.diag, self.mass_t.off, self.damp_t.diag, self.damp_t.off,
+            fac.et.diag, fac.et.off, fac.et_ipiv, fac.et_cp,
+            self.grav, self.d_azi, self.d_inc, self.sin_inc, self.weight, self.mu_k, self.mu_s,
+            self.radius, self.ua, self.va, self.aa, self.ut, self.vt, self.at, self.stick,
+            self.fda, self.fdt, self.sc, self.wk)
+        if status != 0:
+            raise SimulationError(f"non-finite state at t = {self.time:.6f} s (inputs: hook "
+                                  f"{hook_load_n} N, torque {top_drive_torque_nm} N·m)")
+        return self.outputs()
+
+    def _refresh_geometry(self) -> None:
+        if np.max(np.abs(self.ua - self.u_geometry)) > GEOMETRY_REFRESH_M:
+            self._set_geometry(self.md_ref + self.ua)
+            self.u_geometry = self.ua.copy()
+
+    # ------------------------------------------------------------------ results
+    def outputs(self) -> dict[str, float]:
+        """The FMU's outputs now, SI (tool face in degrees, [0, 360))."""
+        sc = self.sc
+        last = self.n - 1
+        bit_depth = float(self.md_ref[last] + self.ua[last])
+        hole = float(sc[kn.S_HOLE])
+        return {
+            "tool_face": self.tool_face_deg(),
+            "wob": float(sc[kn.S_WOB]),
+            "tob": float(sc[kn.S_TOB]),
+            "surface_torque": float(self.model.kt_elem[0] * (self.ut[0] - self.ut[1])),
+            "hook_load_measured": float(self.model.ka_elem[0] * (self.ua[1] - self.ua[0])),
+            "top_drive_speed": float(self.vt[0]),
+            "top_drive_angle": float(self.ut[0]),
+            "block_velocity": float(self.va[0]),
+            "block_position": float(self.ua[0]),
+            "bit_speed": float(sc[kn.S_BIT_SPEED]),
+            "bit_depth": bit_depth,
+            "hole_depth": hole,
+            "rop": float(sc[kn.S_ROP]),
+            "motor_differential_pressure": float(sc[kn.S_DP]),
+            "on_bottom": bool(sc[kn.S_CONTACT] > 0.5 and bit_depth >= hole - 1e-9),
+            "motor_speed": float(sc[kn.S_MOTOR_SPEED]),
+        }
+
+    def tool_face_deg(self) -> float:
+        """Motor-bend orientation: housing angle + scribe offset, wrapped to [0, 360)."""
+        deg = math.degrees(self.ut[-1]) + self.model.tool_face_offset_deg
+        return float(deg % 360.0)
+
+    def profile(self) -> dict[str, np.ndarray]:
+        """Along-string state: node MD and position, displacements, velocities, element tension
+        and torque, node normal force, axial drag (N, downhole +) and friction torque (N·m)."""
+        md = self.md_ref + self.ua
+        _, _, pos = self.model.trajectory.at(np.clip(md, self.model.trajectory.md_m[0], None))
+        return {
+            "node_md_m": md,
+            "node_position_m": pos,
+            "axial_displacement_m": self.ua.copy(),
+            "axial_velocity_m_s": self.va.copy(),
+            "rotation_rad": self.ut.copy(),
+            "rotation_speed_rad_s": self.vt.copy(),
+            "element_tension_n": self.model.ka_elem * (self.ua[1:] - self.ua[:-1]),
+            "element_torque_nm": self.model.kt_elem * (self.ut[:-1] - self.ut[1:]),
+            "node_normal_force_n": self.wk[kn.W_FN].copy(),
+            "node_drag_n": self.wk[kn.W_FRA].copy(),
+            "node_friction_torque_nm": self.wk[kn.W_FRT].copy(),
+            "node_stuck": self.stick.astype(bool),
+        }
+
+    def diagnostics(self) -> dict[str, float]:
+        """Solver counters: largest active-set iteration count, steps that hit the limit."""
+        return {"max_iterations": float(self.sc[kn.S_ITER_MAX]),
+                "nonconverged_steps": float(self.sc[kn.S_NONCONV]),
+                "steps": float(self.sc[kn.S_STEPS])}
+
+    # ------------------------------------------------------------------ state
+    def get_state(self) -> dict[str, Any]:
+        """The complete numerical state, JSON-serialisable (floats round-trip exactly)."""
+        state: dict[str, Any] = {name: getattr(self, name).tolist() for name in STATE_ARRAYS}
+        state["stick"] = self.stick.astype(int).tolist()
+        state["n"] = self.n
+        return state
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a state from ``get_state`` (of a simulation of the same case)."""
+        if state.get("n") != self.n:
+            raise DrillsimError(f"state is for {state.get('n')} nodes, this model has {self.n}",
+                                where="state")
+        for name in STATE_ARRAYS:
+            getattr(self, name)[:] = np.asarray(state[name], dtype=float)
+        self.stick[:] = np.asarray(state["stick"], dtype=np.int8)
+        self._set_geometry(self.md_ref + self.u_geometry)
+
+    def energy(self) -> dict[str, float]:
+        """Kinetic and strain energy (J) of both families, for conservation checks."""
+        ke = 0.5 * (self.va @ self.mass_a.matvec(self.va) + self.vt @ self.mass_t.matvec(self.vt))
+        se = 0.5 * (self.ua @ self.stiff_a.matvec(self.ua)
+                    + self.ut @ self.stiff_t.matvec(self.ut))
+        return {"kinetic": float(ke), "strain": float(se)}
+
+
+__all__ = ["Simulation", "OUTPUT_NAMES", "Tridiagonal"]
