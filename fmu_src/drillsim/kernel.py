@@ -12,8 +12,14 @@ velocity (u̇, r_c θ̇); it is solved *implicitly* with an active set per node:
   when the new velocity points along the friction force (the force would have reversed the
   motion) the node sticks.
 
-Each iteration is one O(n) tridiagonal (Thomas) solve per family; when no row is replaced the
-solve uses K_eff factored once at start-up (a bit on bottom only changes the last pivot). The
+* slip nodes are linearised Newton-fashion: besides the force μF_N along −v̂, the derivative of
+  −μF_N v/|v| (a damping μF_N/|v| perpendicular to v̂) enters the matrix. It vanishes at
+  convergence, so it changes only how fast the iteration converges, not the answer; without it
+  the direction iteration diverges for slow nodes. It couples a node's axial and torsional DOF,
+  so the system becomes block-tridiagonal (2×2 blocks), solved by block Thomas in O(n).
+
+When no node is stuck or slipping (frictionless strings), each family is solved with K_eff
+factored once at start-up (a bit on bottom only changes the last pivot). The
 bit/rock contact is a unilateral spring k_rock handled in the same active set. A string at rest
 under loads below breakaway therefore stays exactly at rest (no creep), and there is no
 regularisation parameter to tune. Normal forces use the tension at the start of the step;
@@ -47,8 +53,10 @@ P_HAS_MOTOR, P_TORQUE_PER_PA, P_STALL_PA, P_MAX_ITER = 8, 9, 10, 11
 N_PARAMS = 12
 # rows of the work array
 (W_RA, W_RT, W_BA, W_BT, W_UA, W_UT, W_VA, W_VT, W_CP, W_DP, W_TENS, W_FN, W_CAP, W_FK,
- W_FRA, W_FRT, W_FIXA, W_FIXT) = range(18)
-N_WORK = 18
+ W_FRA, W_FRT, W_FIXA, W_FIXT, W_T11, W_T12, W_T22, W_X11, W_X12, W_X21, W_X22, W_Y1,
+ W_Y2) = range(27)
+N_WORK = 27
+_TRACE = False  # pure-Python debugging only (numba freezes it at False)
 
 
 def newmark_coefficients(dt: float, alpha: float = 0.25, delta: float = 0.5) -> np.ndarray:
@@ -145,6 +153,60 @@ def effective_rhs(force: np.ndarray, md: np.ndarray, mo: np.ndarray, cd: np.ndar
 
 
 @jit
+def solve_blocks(ead: np.ndarray, eao: np.ndarray, etd: np.ndarray, eto: np.ndarray,
+                 extra_last_a: float, t11: np.ndarray, t12: np.ndarray, t22: np.ndarray,
+                 fixa: np.ndarray, fixt: np.ndarray, ba: np.ndarray, bt: np.ndarray,
+                 xa: np.ndarray, xt: np.ndarray, x11: np.ndarray, x12: np.ndarray,
+                 x21: np.ndarray, x22: np.ndarray, y1: np.ndarray, y2: np.ndarray) -> None:
+    """Block-Thomas solve of the coupled system: per node the 2×2 block
+    [[K_eff,a + t11, t12], [t12, K_eff,t + t22]], diagonal off-blocks, and the rows of fixed
+    DOFs replaced by x = rhs."""
+    n = ead.size
+    p11 = p12 = p21 = p22 = q1 = q2 = 0.0
+    for i in range(n):
+        if fixa[i] != 0.0:
+            la, a11, a12, ua_ = 0.0, 1.0, 0.0, 0.0
+        else:
+            la = eao[i - 1] if i > 0 else 0.0
+            a11 = ead[i] + t11[i] + (extra_last_a if i == n - 1 else 0.0)
+            a12 = t12[i]
+            ua_ = eao[i] if i < n - 1 else 0.0
+        if fixt[i] != 0.0:
+            lt, a21, a22, ut_ = 0.0, 0.0, 1.0, 0.0
+        else:
+            lt = eto[i - 1] if i > 0 else 0.0
+            a21 = t12[i]
+            a22 = etd[i] + t22[i]
+            ut_ = eto[i] if i < n - 1 else 0.0
+        r1 = ba[i]
+        r2 = bt[i]
+        if i > 0:
+            a11 -= la * p11
+            a12 -= la * p12
+            a21 -= lt * p21
+            a22 -= lt * p22
+            r1 -= la * q1
+            r2 -= lt * q2
+        det = a11 * a22 - a12 * a21
+        i11 = a22 / det
+        i12 = -a12 / det
+        i21 = -a21 / det
+        i22 = a11 / det
+        p11 = i11 * ua_
+        p12 = i12 * ut_
+        p21 = i21 * ua_
+        p22 = i22 * ut_
+        q1 = i11 * r1 + i12 * r2
+        q2 = i21 * r1 + i22 * r2
+        x11[i], x12[i], x21[i], x22[i], y1[i], y2[i] = p11, p12, p21, p22, q1, q2
+    xa[n - 1] = y1[n - 1]
+    xt[n - 1] = y2[n - 1]
+    for i in range(n - 2, -1, -1):
+        xa[i] = y1[i] - x11[i] * xa[i + 1] - x12[i] * xt[i + 1]
+        xt[i] = y2[i] - x21[i] * xa[i + 1] - x22[i] * xt[i + 1]
+
+
+@jit
 def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque_nm: float,
             motor_no_load_rad_s: float,
             ka: np.ndarray, mad: np.ndarray, mao: np.ndarray, cad: np.ndarray, cao: np.ndarray,
@@ -158,7 +220,10 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
             stick: np.ndarray, fda: np.ndarray, fdt: np.ndarray, sc: np.ndarray,
             wk: np.ndarray) -> int:
     """Advance ``n_steps`` Newmark steps with constant inputs. Returns 0, or 1 on a
-    non-finite state (the state is then left at the last good step)."""
+    non-finite state (the state is then left at the last good step).
+
+    ``stick[i]`` is 1 for a stuck contact node; ``(fda, fdt)[i]`` is the unit direction of a
+    slipping node's friction force in the (axial, tangential) plane."""
     n = ua.size
     last = n - 1
     a0, a1, a2, a3, a4, a5 = co[0], co[1], co[2], co[3], co[4], co[5]
@@ -173,10 +238,15 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
     una, unt, vna, vnt = wk[W_UA], wk[W_UT], wk[W_VA], wk[W_VT]
     cp, dp, tens, fn, cap, fk = wk[W_CP], wk[W_DP], wk[W_TENS], wk[W_FN], wk[W_CAP], wk[W_FK]
     fra, frt, fixa, fixt = wk[W_FRA], wk[W_FRT], wk[W_FIXA], wk[W_FIXT]
-    # the last pivot of the factored axial K_eff with the bit spring added
+    t11, t12, t22 = wk[W_T11], wk[W_T12], wk[W_T22]
+    x11, x12, x21, x22, y1, y2 = wk[W_X11], wk[W_X12], wk[W_X21], wk[W_X22], wk[W_Y1], wk[W_Y2]
     last_plain_inv = ea_ipiv[last]
     last_contact_inv = 1.0 / (ead[last] + k_rock - eao[last - 1] * ea_cp[last - 1])
-    dir_tol = 1e-7
+    # direction tolerance of the slip iteration; contact speeds below v_eps (m/s, rad/s at the
+    # bit) are round-off, not motion; v_floor caps the Newton damping of a node just released
+    dir_tol = 1e-6
+    v_eps = 1e-8
+    v_floor = 1e-9
     for _step in range(n_steps):
         hole = sc[S_HOLE]
         wob = sc[S_WOB]
@@ -184,8 +254,11 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
         for e in range(n - 1):
             tens[e] = ka[e] * (ua[e + 1] - ua[e])
         node_normal_forces(tens[: n - 1], d_azi, d_inc, sin_inc, weight, fn)
+        any_contact_node = False
         for i in range(n):
             cap[i] = mu_s[i] * fn[i]
+            if cap[i] > 0.0:
+                any_contact_node = True
         # --- bit torque from the WOB at the start of the step
         tob_demand = torque_on_bit(mu_b, wob, d_bit)
         motor_torque = 0.0
@@ -209,58 +282,70 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
         if bit_cap <= 0.0:
             bit_stick = False
         bit_sign = sc[S_BIT_SIGN]
-        # kinetic friction magnitude from the speed at the start of the step
+        # slip nodes: kinetic force and Newton tangent from the velocity at the start of step
         for i in range(n):
-            speed = math.sqrt(va[i] ** 2 + (radius[i] * vt[i]) ** 2)
-            fk[i] = stribeck_mu(mu_k[i], mu_s[i], speed, v_s) * fn[i]
+            t11[i] = 0.0
+            t12[i] = 0.0
+            t22[i] = 0.0
+            if cap[i] > 0.0 and stick[i] == 0:
+                wa = va[i]
+                wt = radius[i] * vt[i]
+                speed = math.sqrt(wa * wa + wt * wt)
+                fk[i] = stribeck_mu(mu_k[i], mu_s[i], speed, v_s) * fn[i]
+                if speed > v_eps:
+                    fda[i] = -wa / speed
+                    fdt[i] = -wt / speed
+                c = fk[i] / max(speed, v_floor)
+                r = radius[i]
+                t11[i] = a1 * c * (1.0 - fda[i] * fda[i])
+                t12[i] = -a1 * c * r * fda[i] * fdt[i]
+                t22[i] = a1 * c * r * r * (1.0 - fdt[i] * fdt[i])
         converged = False
         it = 0
         while it < max_iter:
             it += 1
-            # assemble constrained systems
-            any_fix_a = False
-            any_fix_t = False
+            # assemble the constrained, linearised system
+            any_fix = False
             for i in range(n):
                 ba[i] = ra[i]
                 bt[i] = rt[i]
                 fixa[i] = 0.0
                 fixt[i] = 0.0
                 if cap[i] > 0.0:
+                    any_fix = True
                     if stick[i] != 0:
                         fixa[i] = 1.0
                         ba[i] = ua[i] + (a4 * va[i] + a5 * aa[i]) / a1
-                        any_fix_a = True
                         if radius[i] > 0.0:
                             fixt[i] = 1.0
                             bt[i] = ut[i] + (a4 * vt[i] + a5 * at[i]) / a1
-                            any_fix_t = True
                     else:
-                        ba[i] += fk[i] * fda[i]
-                        bt[i] += fk[i] * radius[i] * fdt[i]
+                        # known force plus the tangent's share of the predictor
+                        pa = a1 * ua[i] + a4 * va[i] + a5 * aa[i]
+                        pt = a1 * ut[i] + a4 * vt[i] + a5 * at[i]
+                        ba[i] += fk[i] * fda[i] + (t11[i] * pa + t12[i] * pt) / a1
+                        bt[i] += fk[i] * radius[i] * fdt[i] + (t12[i] * pa + t22[i] * pt) / a1
             if bit_cap > 0.0:
+                any_fix = True
                 if bit_stick:
                     if fixt[last] == 0.0:
                         fixt[last] = 1.0
                         bt[last] = ut[last] + (a4 * vt[last] + a5 * at[last]) / a1
-                        any_fix_t = True
                 else:
                     bt[last] += bit_cap * bit_sign
-            if contact:
-                ba[last] += k_rock * (hole - md_ref_bit) if fixa[last] == 0.0 else 0.0
-            extra = k_rock if contact else 0.0
-            if any_fix_a:
-                solve_masked(ead, eao, extra, fixa, ba, una, cp, dp)
+            if contact and fixa[last] == 0.0:
+                ba[last] += k_rock * (hole - md_ref_bit)
+            if any_fix:
+                solve_blocks(ead, eao, etd, eto, k_rock if contact else 0.0, t11, t12, t22,
+                             fixa, fixt, ba, bt, una, unt, x11, x12, x21, x22, y1, y2)
             else:
                 solve_factored(eao, ea_ipiv, ea_cp, last_contact_inv if contact
                                else last_plain_inv, ba, una, dp)
-            if any_fix_t:
-                solve_masked(etd, eto, 0.0, fixt, bt, unt, cp, dp)
-            else:
                 solve_factored(eto, et_ipiv, et_cp, et_ipiv[last], bt, unt, dp)
             for i in range(n):
                 vna[i] = a1 * (una[i] - ua[i]) - a4 * va[i] - a5 * aa[i]
                 vnt[i] = a1 * (unt[i] - ut[i]) - a4 * vt[i] - a5 * at[i]
-            # --- check the active set
+            # --- check the active set and the slip linearisation
             changed = False
             for i in range(n):
                 if cap[i] <= 0.0:
@@ -287,10 +372,16 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                     fra[i] = rxa
                     frt[i] = rxt
                     if mag > cap[i] * (1.0 + 1e-12):
+                        if _TRACE:
+                            print("  release", i, mag / cap[i], rxa, rxt)
                         stick[i] = 0
                         fda[i] = rxa / mag
                         fdt[i] = (rxt / r) / mag if r > 0.0 else 0.0
                         fk[i] = mu_k[i] * fn[i]
+                        c = fk[i] / v_floor
+                        t11[i] = a1 * c * (1.0 - fda[i] * fda[i])
+                        t12[i] = -a1 * c * r * fda[i] * fdt[i]
+                        t22[i] = a1 * c * r * r * (1.0 - fdt[i] * fdt[i])
                         changed = True
                 else:
                     wa = vna[i]
@@ -298,36 +389,47 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                     speed = math.sqrt(wa * wa + wt * wt)
                     fra[i] = fk[i] * fda[i]
                     frt[i] = fk[i] * r * fdt[i]
-                    if wa * fda[i] + wt * fdt[i] > 0.0:
+                    if wa * fda[i] + wt * fdt[i] > v_eps:
+                        if _TRACE:
+                            print("  stick", i, wa, wt, fda[i], fdt[i])
                         stick[i] = 1
+                        t11[i] = 0.0
+                        t12[i] = 0.0
+                        t22[i] = 0.0
                         changed = True
-                    elif speed > 0.0:
+                    elif speed > v_eps:
                         nda = -wa / speed
                         ndt = -wt / speed
                         fnew = stribeck_mu(mu_k[i], mu_s[i], speed, v_s) * fn[i]
                         if (abs(nda - fda[i]) > dir_tol or abs(ndt - fdt[i]) > dir_tol
                                 or abs(fnew - fk[i]) > dir_tol * (fk[i] + 1e-30)):
+                            if _TRACE:
+                                print("  turn", i, nda - fda[i], ndt - fdt[i], fnew - fk[i])
                             fda[i] = nda
                             fdt[i] = ndt
                             fk[i] = fnew
+                            c = fnew / max(speed, v_floor)
+                            t11[i] = a1 * c * (1.0 - nda * nda)
+                            t12[i] = -a1 * c * r * nda * ndt
+                            t22[i] = a1 * c * r * r * (1.0 - ndt * ndt)
                             changed = True
             if bit_cap > 0.0:
                 if bit_stick:
-                    if fixt[last] != 0.0 and not (cap[last] > 0.0 and stick[last] != 0
-                                                    and radius[last] > 0.0):
+                    if not (cap[last] > 0.0 and stick[last] != 0 and radius[last] > 0.0):
                         rb = row_times(etd, eto, unt, last) - rt[last]
                         if cap[last] > 0.0 and stick[last] == 0:
                             rb -= fk[last] * radius[last] * fdt[last]
+                            rb += t12[last] * vna[last] / a1 + t22[last] * vnt[last] / a1
                         if abs(rb) > bit_cap * (1.0 + 1e-12):
                             bit_stick = False
                             bit_sign = math.copysign(1.0, rb)
                             changed = True
                 else:
                     w_bit = vnt[last]
-                    if w_bit * bit_sign > 0.0:
+                    if w_bit * bit_sign > v_eps:
                         bit_stick = True
                         changed = True
-                    elif w_bit != 0.0 and bit_sign != -math.copysign(1.0, w_bit):
+                    elif abs(w_bit) > v_eps and bit_sign != -math.copysign(1.0, w_bit):
                         bit_sign = -math.copysign(1.0, w_bit)
                         changed = True
             penetration = md_ref_bit + una[last] - hole
@@ -337,6 +439,9 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
             elif not contact and penetration > 0.0:
                 contact = True
                 changed = True
+            if _TRACE:
+                print("iter", it, "stuck", int(stick.sum()), "contact", contact,
+                      "bit_stick", bit_stick)
             if not changed:
                 converged = True
                 break

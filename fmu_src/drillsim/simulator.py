@@ -77,26 +77,33 @@ class Simulation:
         """Hang the string from a held top node: K_a u = f_gravity with u₀ = 0, θ = 0."""
         m = self.model
         node_s = m.mesh.node_s_m
-        # geometry at the unstretched position first, then once more at the stretched one
-        md = node_s + (m.bit_depth_m - m.string_length_m)
-        for _ in range(2):
-            self._set_geometry(md)
-            fixed = np.zeros(self.n)
-            fixed[0] = 1.0
-            rhs = self.grav.copy()
-            rhs[0] = 0.0
-            u = np.zeros(self.n)
-            kn.solve_masked(self.stiff_a.diag, self.stiff_a.off, 0.0, fixed, rhs, u,
-                            np.zeros(self.n), np.zeros(self.n))
-            self.md_ref = node_s + (m.bit_depth_m - m.string_length_m) - u[-1]
-            md = self.md_ref + u
-        self.ua[:] = u
-        self.u_geometry = u.copy()
+        # geometry at the unstretched position first, then at the stretched one; the state
+        # keeps the displacement the geometry was computed for, so set_state can rebuild it
+        md_unstretched = node_s + (m.bit_depth_m - m.string_length_m)
+        self._set_geometry(md_unstretched)
+        u_first = self._hang()
+        self.md_ref = md_unstretched - u_first[-1]
+        self.u_geometry = u_first
+        self._set_geometry(self.md_ref + self.u_geometry)
+        self.ua[:] = self._hang()
         self.static_hook_load_n = float(np.sum(self.grav))
-        self.sc[kn.S_HOLE] = m.hole_depth_m
-        self.sc[kn.S_CONTACT] = 1.0 if m.hole_depth_m <= m.bit_depth_m + 1e-12 else 0.0
+        bit_md = float(self.md_ref[-1] + self.ua[-1])
+        on_bottom = m.hole_depth_m <= m.bit_depth_m + 1e-9
+        self.sc[kn.S_HOLE] = bit_md if on_bottom else m.hole_depth_m
+        self.sc[kn.S_CONTACT] = 1.0 if on_bottom else 0.0
         self.sc[kn.S_BIT_STICK] = 1.0
         self.stick[:] = 1
+
+    def _hang(self) -> np.ndarray:
+        """Axial displacement of the string hanging from a held top node: K_a u = f_g, u₀ = 0."""
+        fixed = np.zeros(self.n)
+        fixed[0] = 1.0
+        rhs = self.grav.copy()
+        rhs[0] = 0.0
+        u = np.zeros(self.n)
+        kn.solve_masked(self.stiff_a.diag, self.stiff_a.off, 0.0, fixed, rhs, u,
+                        np.zeros(self.n), np.zeros(self.n))
+        return u
 
     def _set_geometry(self, node_md_m: np.ndarray) -> None:
         m = self.model
