@@ -1,0 +1,162 @@
+"""Command line: ``drillsim survey | run | examples | build-fmu``.
+
+Units: inputs and outputs that people read are oilfield units, named in every column
+(ft, in, lbf, ft·lbf, psi, ppg, gpm, rpm, ft/h, deg); the case files say so in their keys.
+Every command prints a one-line error and exits with status 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import DrillsimError, SimulationError
+
+EPILOG = ("Units: ft, in, lbf, ft·lbf, psi, ppg, gpm, rpm, ft/h, deg at the edges (named in every "
+          "column and key); SI inside. Case-file keys: see README, section 'Case files'.")
+
+
+def _cmd_survey(args: argparse.Namespace) -> int:
+    from .survey import load_survey, survey_table, write_survey_csv
+
+    rows = survey_table(load_survey(args.survey), step_ft=args.step_ft)
+    if args.output:
+        from .timeseries import atomic_write
+
+        atomic_write(Path(args.output), lambda tmp: write_survey_csv(rows, tmp))
+        print(f"wrote {len(rows)} rows to {args.output}")
+    else:
+        write_survey_csv(rows, sys.stdout)
+    return 0
+
+
+def _progress_bar(total_s: float, enabled: bool):
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(total_s, 3), unit="sim s", desc="simulating", leave=False,
+               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+
+    def update(fraction: float) -> None:
+        bar.n = round(fraction * total_s, 3)
+        bar.refresh()
+
+    return update, bar.close
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import time
+
+    from .case import load_case
+    from .runner import ClosedLoop
+    from .timeseries import RUN_COLUMNS, plot_run, write_csv
+
+    case = load_case(args.case)
+    loop = ClosedLoop(case)
+    end = args.end_time if args.end_time is not None else loop.end_time
+    update, close = _progress_bar(end, not args.quiet and sys.stderr.isatty() or args.progress)
+    start = time.perf_counter()
+    try:
+        result = loop.run(end, progress=update)
+    finally:
+        close()
+    wall = time.perf_counter() - start
+    out = Path(args.output) if args.output else Path(Path(case.source).stem + ".csv")
+    write_csv(out, result.rows, RUN_COLUMNS)
+    msg = (f"{case.source}: {end:g} s simulated in {wall:.2f} s ({end / wall:.0f}x real time), "
+           f"{loop.sim.n} nodes; wrote {out}")
+    if args.plot:
+        plot_run(result.rows, Path(args.plot), title=Path(case.source).stem)
+        msg += f" and {args.plot}"
+    print(msg)
+    return 0
+
+
+def _cmd_examples(args: argparse.Namespace) -> int:
+    import tomllib
+
+    from .resources import bundled
+
+    print("Bundled cases (drillsim run NAME):")
+    for path in bundled("case"):
+        meta = tomllib.loads(path.read_text(encoding="utf-8")).get("meta", {})
+        print(f"  {path.stem:<24} {meta.get('description', '')}")
+    print("Bundled surveys (well.survey = NAME):")
+    for path in bundled("survey"):
+        print(f"  {path.stem}")
+    print("Bundled strings (string.components = NAME):")
+    for path in bundled("string"):
+        print(f"  {path.stem}")
+    return 0
+
+
+def _cmd_build_fmu(args: argparse.Namespace) -> int:
+    root = Path(__file__).resolve().parents[2]
+    script = root / "build_fmu.py"
+    if not script.is_file():
+        raise DrillsimError("build_fmu.py not found next to the package: build the FMUs from a "
+                            "checkout of the project (python build_fmu.py)", str(script))
+    sys.path.insert(0, str(root))
+    import build_fmu  # type: ignore[import-not-found]
+
+    for path in build_fmu.build_all(Path(args.out)):
+        print(f"built {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="drillsim", description=__doc__.splitlines()[0],
+                                 epilog=EPILOG)
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("survey", help="minimum-curvature table of a survey",
+                       description="Positions and DLS at every station and every --step-ft; "
+                       "columns md_ft,inc_deg,azi_deg,north_ft,east_ft,tvd_ft,"
+                       "dls_deg_per_100ft.", epilog=EPILOG)
+    p.add_argument("survey", help="survey CSV (md_ft or md_m, inc_deg, azi_deg) or bundled name")
+    p.add_argument("--step-ft", type=float, default=30.0, help="MD step [ft] (default 30)")
+    p.add_argument("-o", "--output", help="CSV file (default: standard output)")
+    p.set_defaults(func=_cmd_survey)
+
+    p = sub.add_parser("run", help="closed-loop run of a case's schedule",
+                       description="Simulate a case file (or bundled case name) with the "
+                       "draw-works and top-drive PI controllers in the loop; writes the time "
+                       "series (time_s, block_velocity_ft_per_h, hook_load_lbf, ...).",
+                       epilog=EPILOG)
+    p.add_argument("case", help="case TOML or bundled case name (see drillsim examples)")
+    p.add_argument("-o", "--output", help="CSV file (default: CASE.csv here)")
+    p.add_argument("--plot", help="also write a PNG of the main traces")
+    p.add_argument("--end-time", type=float, help="simulated time [s] (default: case)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("examples", help="list the bundled cases, wells and strings")
+    p.set_defaults(func=_cmd_examples)
+
+    p = sub.add_parser("build-fmu", help="build the FMUs (same as python build_fmu.py)")
+    p.add_argument("--out", default="build/fmu", help="output folder (default build/fmu)")
+    p.set_defaults(func=_cmd_build_fmu)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    warnings.simplefilter("default")
+    warnings.formatwarning = lambda msg, cat, *a, **k: f"drillsim: warning: {msg}\n"
+    try:
+        return int(args.func(args))
+    except (DrillsimError, SimulationError) as exc:
+        print(f"drillsim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("drillsim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""Time-series results: the ``drillsim run`` columns (oilfield units, named in every column),
+atomic CSV writing and the standard plot."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+from .units import FT, FT_PER_H, FTLBF, LBF, PSI, RPM
+
+# column name → (FMU output / record key, SI → oilfield conversion)
+RUN_COLUMNS: dict[str, tuple[str, Callable[[float], float]]] = {
+    "time_s": ("time", lambda x: x),
+    "block_velocity_ft_per_h": ("block_velocity", lambda x: x / FT_PER_H),
+    "hook_load_lbf": ("hook_load_measured", lambda x: x / LBF),
+    "surface_torque_ftlbf": ("surface_torque", lambda x: x / FTLBF),
+    "top_drive_rpm": ("top_drive_speed", lambda x: x / RPM),
+    "wob_lbf": ("wob", lambda x: x / LBF),
+    "tob_ftlbf": ("tob", lambda x: x / FTLBF),
+    "bit_rpm": ("bit_speed", lambda x: x / RPM),
+    "tool_face_deg": ("tool_face", lambda x: x),
+    "bit_depth_ft": ("bit_depth", lambda x: x / FT),
+    "hole_depth_ft": ("hole_depth", lambda x: x / FT),
+    "rop_ft_per_h": ("rop", lambda x: x / FT_PER_H),
+    "motor_dp_psi": ("motor_differential_pressure", lambda x: x / PSI),
+    # additions beyond the contract
+    "tool_face_mwd_deg": ("tool_face_mwd", lambda x: x),
+    "hook_input_lbf": ("hook_load", lambda x: x / LBF),
+    "top_drive_torque_ftlbf": ("top_drive_torque", lambda x: x / FTLBF),
+    "rop_setpoint_ft_per_h": ("block_velocity_setpoint", lambda x: x / FT_PER_H),
+    "top_drive_rpm_setpoint": ("top_drive_speed_setpoint", lambda x: x / RPM),
+    "tool_face_setpoint_deg": ("tool_face_setpoint", lambda x: x),
+    "flow_gpm": ("pump_flow", lambda x: x / (3.785411784e-3 / 60.0)),
+}
+
+
+def to_row(record: dict[str, float]) -> dict[str, float]:
+    """One SI record (outputs + inputs + set points) → a row in oilfield units."""
+    row = {}
+    for column, (key, convert) in RUN_COLUMNS.items():
+        value = record.get(key, math.nan)
+        row[column] = convert(float(value))
+    return row
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Write through a temporary file in the same folder, then rename: never half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, float]], columns: Iterable[str] | None = None,
+              precision: int = 6) -> None:
+    """Atomic CSV of rows (dicts), numbers in ``%.{precision}g``."""
+    cols = list(columns) if columns is not None else list(rows[0]) if rows else []
+
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(cols)
+            for r in rows:
+                w.writerow([_fmt(r.get(c, math.nan), precision) for c in cols])
+
+    atomic_write(path, write)
+
+
+def _fmt(value: float | str, precision: int) -> str:
+    if isinstance(value, str):
+        return value
+    if isinstance(value, bool):
+        return str(int(value))
+    return f"{value:.{precision}g}"
+
+
+def plot_run(rows: Sequence[dict[str, float]], path: Path, title: str = "") -> None:
+    """The main traces of a run (oilfield units on every axis) as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = [r["time_s"] for r in rows]
+    panels = [
+        (("top_drive_rpm", "top_drive_rpm_setpoint", "bit_rpm"), "speed [rpm]"),
+        (("surface_torque_ftlbf", "tob_ftlbf"), "torque [ft·lbf]"),
+        (("hook_load_lbf", "wob_lbf"), "force [lbf]"),
+        (("rop_ft_per_h", "rop_setpoint_ft_per_h"), "ROP [ft/h]"),
+        (("tool_face_deg", "tool_face_mwd_deg", "tool_face_setpoint_deg"), "tool face [deg]"),
+        (("hole_depth_ft", "bit_depth_ft"), "depth [ft]"),
+    ]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.0 * len(panels)), sharex=True)
+    for ax, (cols, label) in zip(axes, panels, strict=True):
+        for c in cols:
+            ys = [r.get(c, math.nan) for r in rows]
+            if any(math.isfinite(y) for y in ys):
+                ax.plot(t, ys, label=c, lw=1.0)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axes[-1].set_xlabel("time [s]")
+    if title:
+        axes[0].set_title(title)
+    fig.tight_layout()
+
+    def write(tmp: Path) -> None:
+        fig.savefig(tmp, dpi=110, format="png")
+
+    atomic_write(Path(path), write)
+    plt.close(fig)
