@@ -31,7 +31,7 @@ REQUIRED_COLUMNS = ("component", "length_ft", "od_in", "id_in", "contact_in")
 
 @dataclass(frozen=True)
 class Component:
-    """One string component. Lengths and diameters in m; ``contact_m`` is the tool-joint diameter."""
+    """One string component; lengths and diameters in m, ``contact_m`` the tool-joint diameter."""
 
     kind: str
     length_m: float
@@ -161,7 +161,8 @@ def check_string(components: list[Component], source: str) -> None:
         raise DrillsimError("at most one motor component", source)
 
 
-def fit_to_bit_depth(components: list[Component], bit_depth_m: float, source: str) -> list[Component]:
+def fit_to_bit_depth(components: list[Component], bit_depth_m: float,
+                     source: str) -> list[Component]:
     """Lengthen or shorten the (first) drill pipe so the string's length equals the bit depth."""
     total = sum(c.length_m for c in components)
     pipes = [i for i, c in enumerate(components) if c.kind in PIPE_TYPES]

@@ -20,4 +20,4 @@ class DrillsimError(ValueError):
 
 
 class SimulationError(RuntimeError):
-    """The numerical state went bad (non-finite values, no convergence); names the step and cause."""
+    """The numerical state went bad (non-finite values); the message names the time and inputs."""

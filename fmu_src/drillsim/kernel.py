@@ -236,7 +236,7 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
     max_iter = int(par[P_MAX_ITER])
     ra, rt, ba, bt = wk[W_RA], wk[W_RT], wk[W_BA], wk[W_BT]
     una, unt, vna, vnt = wk[W_UA], wk[W_UT], wk[W_VA], wk[W_VT]
-    cp, dp, tens, fn, cap, fk = wk[W_CP], wk[W_DP], wk[W_TENS], wk[W_FN], wk[W_CAP], wk[W_FK]
+    dp, tens, fn, cap, fk = wk[W_DP], wk[W_TENS], wk[W_FN], wk[W_CAP], wk[W_FK]
     fra, frt, fixa, fixt = wk[W_FRA], wk[W_FRT], wk[W_FIXA], wk[W_FIXT]
     t11, t12, t22 = wk[W_T11], wk[W_T12], wk[W_T22]
     x11, x12, x21, x22, y1, y2 = wk[W_X11], wk[W_X12], wk[W_X21], wk[W_X22], wk[W_Y1], wk[W_Y2]
@@ -254,11 +254,8 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
         for e in range(n - 1):
             tens[e] = ka[e] * (ua[e + 1] - ua[e])
         node_normal_forces(tens[: n - 1], d_azi, d_inc, sin_inc, weight, fn)
-        any_contact_node = False
         for i in range(n):
             cap[i] = mu_s[i] * fn[i]
-            if cap[i] > 0.0:
-                any_contact_node = True
         # --- bit torque from the WOB at the start of the step
         tob_demand = torque_on_bit(mu_b, wob, d_bit)
         motor_torque = 0.0

@@ -1,7 +1,8 @@
 """Positive-displacement mud motor (MODEL §6): speed from flow, torque from differential pressure.
 
 Thesis field-unit formulas (ΔP psi, D_h and p_h in, Q gpm, i_m lobe ratio):
-K_i = i_m(1+i_m)/(2−i_m)²; T[ft·lbf] = 0.01·ΔP·K_i·D_h²·p_h·η; N[rpm] = 230.98·Q/(0.79·K_i·p_h·D_h²).
+K_i = i_m(1+i_m)/(2−i_m)²; T[ft·lbf] = 0.01·ΔP·K_i·D_h²·p_h·η;
+N[rpm] = 230.98·Q/(0.79·K_i·p_h·D_h²).
 The power curve: N = N_m(Q)·(1 − ΔP/ΔP_stall), clipped at 0. The motor's torque equals the bit's
 torque; the stator reacts on the string with the opposite (counter-clockwise) torque.
 """
