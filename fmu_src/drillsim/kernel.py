@@ -28,7 +28,8 @@ bit and motor torques use the WOB at the start of the step (explicit, one step l
 The bit: with a motor and flow, the string's bottom node gets the stator's reactive torque
 −min(TOB, T_stall). Without a motor (or with no flow, rotor locked) the bit is a torsional
 Coulomb element at the bottom node with capacity TOB = μ_b·WOB·D/3 (it sticks when not
-turning). Cutting: H⁺ = H + dt·ω_bit·TOB/(A_b·CSF), taken semi-implicitly in H.
+turning). Cutting: H⁺ = H + dt·ω_bit·TOB/(A_b·CSF) with ω_bit and TOB taken at H⁺
+(implicit, Newton).
 """
 
 from __future__ import annotations
@@ -204,6 +205,22 @@ def solve_blocks(ead: np.ndarray, eao: np.ndarray, etd: np.ndarray, eto: np.ndar
     for i in range(n - 2, -1, -1):
         xa[i] = y1[i] - x11[i] * xa[i + 1] - x12[i] * xt[i + 1]
         xt[i] = y2[i] - x21[i] * xa[i + 1] - x22[i] * xt[i + 1]
+
+
+@jit
+def bit_and_motor(mu_b: float, wob_n: float, d_bit: float, has_motor: bool,
+                  torque_per_pa: float, stall_pa: float,
+                  no_load_rad_s: float) -> tuple[float, float, float]:
+    """(TOB [N·m], motor ΔP [Pa], motor speed [rad/s]) for a WOB: with a running motor the
+    torque is capped at the stall torque and the speed follows the power curve."""
+    tob = torque_on_bit(mu_b, wob_n, d_bit)
+    if not has_motor:
+        return tob, 0.0, 0.0
+    stall_torque = torque_per_pa * stall_pa
+    if tob > stall_torque:
+        tob = stall_torque
+    dp = tob / torque_per_pa
+    return tob, dp, motor_speed(no_load_rad_s, dp, stall_pa)
 
 
 @jit
@@ -462,29 +479,57 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
             else:
                 vt[i] = vnt[i]
                 at[i] = ant
-        # --- bit, motor and cutting
+        # --- bit, motor and cutting: cut with the state of this step, then report and carry
+        # the WOB, TOB, ΔP and motor speed of the cut hole (the next step applies that torque)
         x_bit = md_ref_bit + ua[last]
         wob_now = k_rock * (x_bit - hole) if contact and x_bit > hole else 0.0
-        tob_now = torque_on_bit(mu_b, wob_now, d_bit)
-        n_motor = 0.0
-        dp_now = 0.0
-        if has_motor:
-            stall_torque = torque_per_pa * stall_pa
-            tq = tob_now if tob_now < stall_torque else stall_torque
-            dp_now = tq / torque_per_pa
-            n_motor = motor_speed(motor_no_load_rad_s, dp_now, stall_pa)
-            tob_now = tq
-        elif bit_cap > 0.0 and bit_stick:
-            tob_now = min(tob_now, abs(row_times(etd, eto, unt, last) - rt[last]))
+        tob_now, dp_now, n_motor = bit_and_motor(mu_b, wob_now, d_bit, has_motor, torque_per_pa,
+                                                 stall_pa, motor_no_load_rad_s)
         bit_speed = vt[last] + n_motor
         rop = 0.0
-        if contact and wob_now > 0.0 and bit_speed > threshold:
-            # semi-implicit in H: the cutting rate is proportional to (x_bit − H)
-            beta = cutting_rate(bit_speed, tob_now, a_bit, csf) / (x_bit - hole)
-            new_hole = (hole + dt * beta * x_bit) / (1.0 + dt * beta)
-            rop = (new_hole - hole) / dt
-            hole = new_hole
+        if wob_now > 0.0 and bit_speed > threshold:
+            # implicit in H: H⁺ = H + dt·ω(H⁺)·TOB(H⁺)/(A_b·CSF), Newton on the hole depth
+            # (the motor speed falls as TOB rises, so ω and TOB are taken at the cut hole)
+            new_hole = hole
+            for _cut in range(30):
+                wob_c = k_rock * (x_bit - new_hole)
+                if wob_c <= 0.0:
+                    break
+                tob_c, _dp, nm_c = bit_and_motor(mu_b, wob_c, d_bit, has_motor, torque_per_pa,
+                                                 stall_pa, motor_no_load_rad_s)
+                omega_c = vt[last] + nm_c
+                if omega_c <= threshold:
+                    break
+                rate = cutting_rate(omega_c, tob_c, a_bit, csf)
+                # d(rate)/d(WOB): dTOB/dWOB = μ_b D/3 below stall, dω/dTOB = −N₀/T_stall
+                dtob = mu_b * d_bit / 3.0
+                domega = 0.0
+                if has_motor:
+                    if tob_c >= torque_per_pa * stall_pa:
+                        dtob = 0.0
+                    elif nm_c > 0.0:
+                        domega = -motor_no_load_rad_s / (torque_per_pa * stall_pa) * dtob
+                drate = (omega_c * dtob + tob_c * domega) / (a_bit * csf)
+                slope = 1.0 + dt * k_rock * drate
+                if slope < 0.1:
+                    slope = 1.0
+                residual = new_hole - hole - dt * rate
+                step_h = residual / slope
+                new_hole -= step_h
+                if abs(step_h) < 1e-14 * (1.0 + abs(new_hole)):
+                    break
+            if new_hole > x_bit:
+                new_hole = x_bit
+            if new_hole > hole:
+                rop = (new_hole - hole) / dt
+                hole = new_hole
             wob_now = k_rock * (x_bit - hole)
+            tob_now, dp_now, n_motor = bit_and_motor(mu_b, wob_now, d_bit, has_motor,
+                                                     torque_per_pa, stall_pa,
+                                                     motor_no_load_rad_s)
+            bit_speed = vt[last] + n_motor
+        if not has_motor and bit_cap > 0.0 and bit_stick:
+            tob_now = min(tob_now, abs(row_times(etd, eto, unt, last) - rt[last]))
         sc[S_HOLE] = hole
         sc[S_CONTACT] = 1.0 if contact else 0.0
         sc[S_BIT_STICK] = 1.0 if bit_stick else 0.0

@@ -154,6 +154,8 @@ def _components(case: Case) -> list[ds.Component]:
                 None if row.get("joints") is None else int(row["joints"]), case.source, where))
         except KeyError as exc:
             raise DrillsimError(f"missing key {exc.args[0]}", case.source, where) from None
+        except DrillsimError:
+            raise
         except (TypeError, ValueError):
             raise DrillsimError("values must be numbers", case.source, where) from None
     ds.check_string(comps, case.source)
