@@ -8,6 +8,7 @@ import math
 import control as ct
 import numpy as np
 import pytest
+
 from drillsim.control import (
     DEFAULT_HOIST_BANDWIDTH_RAD_S,
     DEFAULT_TOP_DRIVE_BANDWIDTH_RAD_S,

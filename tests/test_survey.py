@@ -8,6 +8,7 @@ import warnings
 
 import numpy as np
 import pytest
+
 from drillsim.errors import DrillsimError
 from drillsim.resources import bundled
 from drillsim.survey import (
