@@ -1,0 +1,186 @@
+"""Build the drillsim FMUs (FMI 2.0 co-simulation, pythonfmu): DrillString, HoistPI,
+TopDrivePI, ToolFaceController and Schedule.
+
+    python build_fmu.py [--out build/fmu] [--case appalachia]
+
+Every FMU bundles the same copy of the ``drillsim`` package and of ``drillsim_fmu_common``
+(so it runs where drillsim is not installed, and several of them share one process), plus
+``drillsim_fmu_defaults.json``: the default parameters, i.e. the case every FMU starts
+from and the PI gains tuned for it (``drillsim.tuning.tune_rig``). ``--case`` picks that case.
+The model descriptions carry SI units with oilfield display units; each built FMU is checked
+with ``fmpy.validate_fmu`` and the build fails if it reports a problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree as ET
+
+ROOT = Path(__file__).resolve().parent
+FMU_SRC = ROOT / "fmu_src"
+CONTROLLERS = ROOT / "controllers"
+PACKAGE = FMU_SRC / "drillsim"
+COMMON = FMU_SRC / "drillsim_fmu_common.py"
+DEFAULTS_FILE = "drillsim_fmu_defaults.json"
+DEFAULT_CASE = "appalachia"
+DEFAULT_OUT = Path("build") / "fmu"
+
+#: FMU name (= slave class = model identifier) -> slave module (unique module names).
+SLAVES: dict[str, Path] = {
+    "DrillString": FMU_SRC / "drillstring_fmu.py",
+    "HoistPI": CONTROLLERS / "drillsim_hoist_pi_fmu.py",
+    "TopDrivePI": CONTROLLERS / "drillsim_top_drive_pi_fmu.py",
+    "ToolFaceController": CONTROLLERS / "drillsim_tool_face_fmu.py",
+    "Schedule": CONTROLLERS / "drillsim_schedule_fmu.py",
+}
+FMI_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc", "*.egg-info")
+
+
+class BuildError(RuntimeError):
+    """A build step failed; the message says which FMU and why."""
+
+
+def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any]]:
+    """Default parameters of every FMU for one case (what ``drillsim run`` would use)."""
+    from drillsim.case import load_case
+    from drillsim.runner import case_schedule
+    from drillsim.simulator import Simulation
+    from drillsim.tuning import tune_rig
+
+    case = load_case(case_name)
+    case_schedule(case)  # the Schedule FMU's default table must load too
+    sim = Simulation(case)
+    tn = tune_rig(sim.model, sim.static_hook_load_n)
+    mwd = case.values["mwd"]
+    ctl = case.values["controllers"]
+    tool_face: dict[str, Any] = {"mwd_latency": mwd["latency_s"]}
+    if ctl["tool_face_dead_time_s"] is not None:
+        tool_face["dead_time"] = ctl["tool_face_dead_time_s"]
+    if ctl["tool_face_time_constant_s"] is not None:
+        tool_face["time_constant"] = ctl["tool_face_time_constant_s"]
+    defaults = {
+        "DrillString": {
+            "case": case_name,
+            "internal_step": case.value("solver", "dt_s"),
+            "mwd_update_period": mwd["update_period_s"],
+            "mwd_latency": mwd["latency_s"],
+            "tool_face_offset": mwd["tool_face_offset_deg"],
+        },
+        "HoistPI": {"kp": tn.hoist_kp, "ti": tn.hoist_ti_s,
+                    "hook_load_bias": tn.hook_load_bias_n, "max_hook_load": tn.max_hook_load_n},
+        "TopDrivePI": {"kp": tn.top_drive_kp, "ti": tn.top_drive_ti_s,
+                       "torque_limit": tn.torque_limit_nm},
+        "ToolFaceController": tool_face,
+        "Schedule": {"table": case_name},
+    }
+    # 12 significant digits: the start values in modelDescription.xml (16 digits) then read
+    # back as exactly the values the FMU uses.
+    return {fmu: {k: float(f"{v:.12g}") if isinstance(v, float) else v for k, v in d.items()}
+            for fmu, d in defaults.items()}
+
+
+def _check_model_description(name: str, xml: bytes) -> bytes:
+    """Check the contract pythonfmu does not enforce; return the description re-indented."""
+    root = ET.fromstring(xml)
+    problems = []
+    for sv in root.iter("ScalarVariable"):
+        var = sv.get("name")
+        real = sv.find("Real")
+        if real is not None and not real.get("unit"):
+            problems.append(f"{var}: Real without unit")
+        if sv.get("causality") == "output" and sv.get("initial") != "exact":
+            problems.append(f"{var}: output without initial=\"exact\"")
+        if sv.find("String") is not None and sv.get("variability") in (None, "continuous"):
+            problems.append(f"{var}: String variable must not be continuous")
+    if root.find("UnitDefinitions") is None:
+        problems.append("no UnitDefinitions")
+    if problems:
+        raise BuildError(f"{name}: modelDescription.xml: " + "; ".join(problems))
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+def _rewrite_model_description(name: str, fmu: Path) -> None:
+    tmp = fmu.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = _check_model_description(name, data)
+            dst.writestr(item, data, compress_type=zipfile.ZIP_DEFLATED)
+    tmp.replace(fmu)
+
+
+def _stage(folder: Path, defaults: dict[str, Any]) -> list[Path]:
+    """The project files every FMU carries: drillsim, the common helper, the defaults."""
+    pkg = folder / "drillsim"
+    shutil.copytree(PACKAGE, pkg, ignore=_IGNORE)
+    common = folder / COMMON.name
+    shutil.copy2(COMMON, common)
+    dfile = folder / DEFAULTS_FILE
+    dfile.write_text(json.dumps(defaults, indent=2) + "\n", encoding="utf-8")
+    return [pkg, common, dfile]
+
+
+def build_one(name: str, out_dir: Path, project_files: list[Path]) -> Path:
+    """Build ``name``.fmu into ``out_dir`` from its slave module and the project files."""
+    from fmpy.validation import validate_fmu
+    from pythonfmu.builder import FmuBuilder
+
+    script = SLAVES[name]
+    try:
+        built = Path(FmuBuilder.build_FMU(script, dest=out_dir, project_files=project_files,
+                                          **FMI_OPTIONS))
+    except Exception as exc:
+        raise BuildError(f"{name}: pythonfmu build of {script} failed: {exc}") from exc
+    if built.name != f"{name}.fmu":
+        raise BuildError(f"{name}: expected {name}.fmu, pythonfmu wrote {built.name}")
+    _rewrite_model_description(name, built)
+    problems = validate_fmu(str(built))
+    if problems:
+        raise BuildError(f"{name}: fmpy validate: " + "; ".join(problems))
+    return built
+
+
+def build_all(out_dir: str | Path = DEFAULT_OUT, case: str | None = None) -> list[Path]:
+    """Build all five FMUs into ``out_dir``; returns their paths. ``case``: the default case
+    (bundled name or path) the parameters default to."""
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    for path in (str(CONTROLLERS), str(FMU_SRC)):  # slave modules import these at build time
+        if path not in sys.path:
+            sys.path.insert(0, path)
+    defaults = default_parameters(case or DEFAULT_CASE)
+    built = []
+    with tempfile.TemporaryDirectory(prefix="drillsim_fmu_") as tmp:
+        project_files = _stage(Path(tmp), defaults)
+        for name in SLAVES:
+            built.append(build_one(name, out, project_files))
+    return built
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default build/fmu)")
+    ap.add_argument("--case", default=DEFAULT_CASE,
+                    help=f"default case of the FMUs (default {DEFAULT_CASE})")
+    args = ap.parse_args(argv)
+    try:
+        for path in build_all(args.out, args.case):
+            print(f"built {path}")
+    except (BuildError, ValueError) as exc:
+        print(f"build_fmu: error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""ToolFaceController.fmu: sampled move-and-wait tool-face controller (INTERFACE.md §2), the
+law of ``drillsim.control.ToolFaceController``.
+
+Inputs ``tool_face_setpoint`` [deg; NaN = no tool-face control], ``tool_face_mwd`` [deg, the
+late, sampled MWD value; NaN = no sample yet], ``top_drive_angle`` [rad, unwrapped]; output
+``top_drive_speed_setpoint`` [rad/s] (0 when no move is under way) and ``moving``.
+
+A new MWD sample is recognised by a change of value (the controller has no separate
+"new sample" port). The output starts at 0: the first doStep is the first decision, so
+placeholder inputs of a master during initialization are not taken for an MWD sample.
+Parameters are SI (speeds rad/s, angles deg as the tool face); see the class docstring of
+``drillsim.control.ToolFaceController`` for their meaning.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import drillsim_fmu_common as common
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+_RPM = 0.10471975511965977  # rad/s per rpm (SI default values below only)
+
+INPUTS = (
+    ("tool_face_setpoint", "deg", "tool-face set point (NaN: no tool-face control)"),
+    ("tool_face_mwd", "deg", "tool face reported by the MWD (NaN: no sample yet)"),
+    ("top_drive_angle", "rad", "measured top-drive angle, unwrapped"),
+)
+NAN_OK = ("tool_face_setpoint", "tool_face_mwd")
+OUTPUT = ("top_drive_speed_setpoint", "rad/s", "top-drive speed set point for the move")
+# name, unit, default (SI), keyword of drillsim.control.ToolFaceController, its unit factor
+PARAMETERS = (
+    ("dead_time", "s", 2.0, "dead_time_s", 1.0, "dead time from top drive to tool face"),
+    ("time_constant", "s", 8.0, "time_constant_s", 1.0, "time constant top drive -> tool face"),
+    ("gain", "1", 0.8, "gain", 1.0, "fraction of the tool-face error turned per move, (0, 1]"),
+    ("deadband", "deg", 5.0, "deadband_deg", 1.0, "tool-face error left alone"),
+    ("max_speed", "rad/s", 10 * _RPM, "max_speed_rpm", _RPM, "top-drive speed limit of a move"),
+    ("acceleration", "rad/s2", 10 * _RPM, "acceleration_rpm_per_s", _RPM,
+     "top-drive acceleration of a move"),
+    ("min_speed", "rad/s", 0.5 * _RPM, "min_speed_rpm", _RPM, "lowest commanded move speed"),
+    ("angle_tolerance", "deg", 1.0, "angle_tolerance_deg", 1.0,
+     "top-drive angle miss that triggers a correction"),
+    ("settled_speed", "rad/s", 0.1 * _RPM, "settled_speed_rpm", _RPM,
+     "top-drive speed below which it counts as stopped"),
+    ("move_timeout", "s", 60.0, "move_timeout_s", 1.0, "a move is abandoned after this long"),
+    ("settle_factor", "1", 3.0, "settle_factor", 1.0,
+     "wait dead_time + settle_factor * time_constant after a move"),
+    ("mwd_latency", "s", 5.0, "mwd_latency_s", 1.0, "MWD latency (sample time = arrival - it)"),
+)
+STATE_VALUES = tuple(n for n, _, _ in INPUTS) + (OUTPUT[0], "moving")
+
+
+class ToolFaceController(Fmi2Slave):
+    author = "drillsim"
+    description = ("Tool-face controller (move and wait): tool-face set point and MWD tool "
+                   "face -> top-drive speed set point (drillsim.control)")
+
+    UNITS: dict[str, str] = {
+        **{n: u for n, u, _ in INPUTS}, OUTPUT[0]: OUTPUT[1],
+        **{p[0]: p[1] for p in PARAMETERS},
+    }
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        defaults = common.load_defaults(self.resources, "ToolFaceController")
+        self._ctrl: Any = None
+        self._ready = False
+        self._failure: str | None = None
+        self._time = 0.0
+        for name, _, desc in INPUTS:
+            setattr(self, name, 0.0)
+            self.register_variable(Real(name, causality=Fmi2Causality.input,
+                                        variability=Fmi2Variability.continuous,
+                                        description=desc))
+        for name, _, value, _, _, desc in PARAMETERS:
+            setattr(self, name, float(defaults.get(name, value)))
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed, description=desc))
+        self.max_corrections = int(defaults.get("max_corrections", 2))
+        self.register_variable(Integer("max_corrections", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed,
+                                       description="corrective moves after a move, at most"))
+        self.top_drive_speed_setpoint = 0.0
+        self.register_variable(Real(OUTPUT[0], causality=Fmi2Causality.output,
+                                    variability=Fmi2Variability.continuous,
+                                    initial=Fmi2Initial.exact, description=OUTPUT[2]))
+        self.moving = False
+        self.register_variable(Boolean("moving", causality=Fmi2Causality.output,
+                                       variability=Fmi2Variability.discrete,
+                                       initial=Fmi2Initial.exact,
+                                       description="a top-drive move is under way"))
+
+    def to_xml(self, model_options: dict[str, str] | None = None):
+        return common.finish_model_description(super().to_xml(model_options or {}), self.UNITS)
+
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        self._time = float(start_time)
+
+    def exit_initialization_mode(self) -> None:
+        common.initialize(self, "ToolFaceController", self._initialize)
+
+    def _initialize(self) -> None:
+        from drillsim.control import ToolFaceController as Law
+
+        self._ctrl = None
+        kwargs = {key: float(getattr(self, name)) / factor
+                  for name, _, _, key, factor, _ in PARAMETERS}
+        dead_time, time_constant = kwargs.pop("dead_time_s"), kwargs.pop("time_constant_s")
+        try:
+            ctrl = Law(dead_time, time_constant, max_corrections=int(self.max_corrections),
+                       **kwargs)
+        except ValueError as exc:
+            raise common.FmuError(f"parameters: {exc} (FMU parameters are SI: speeds in rad/s; "
+                                  "the message may use the law's rpm/deg keyword)") from None
+        self._ctrl = ctrl
+        self.top_drive_speed_setpoint = 0.0
+        self.moving = False
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        return common.step(self, current_time, step_size, self._advance)
+
+    def _advance(self, current_time: float, step_size: float) -> None:
+        common.finite_inputs(((n, getattr(self, n)) for n, _, _ in INPUTS), allow_nan=NAN_OK)
+        self.top_drive_speed_setpoint = self._ctrl.step(
+            float(self.tool_face_setpoint), float(self.tool_face_mwd),
+            float(self.top_drive_angle), step_size)
+        self.moving = bool(self._ctrl.moving)
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        inner = self._ctrl.get_state() if self._ready else None
+        return common.capture(self, STATE_VALUES, inner)
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        common.restore(self, state, lambda inner: self._ctrl.set_state(inner))

@@ -1,0 +1,291 @@
+"""Shared helpers of the drillsim FMUs (DrillString, HoistPI, TopDrivePI, ToolFaceController,
+Schedule): units for modelDescription.xml, parameter bookkeeping, error reporting.
+
+Every FMU bundles this module next to its slave module (``resources/``) together with the
+``drillsim`` package, identically: pythonfmu FMUs loaded in one process share top-level module
+names, so all FMUs of one build must carry the same copy.
+
+Nothing here is physics or a control law; those live in ``drillsim``.
+
+Why the pieces look the way they do (pythonfmu 0.7.0):
+
+- The slave class must be written ``class Name(Fmi2Slave):`` literally (the C++ loader finds
+  it with a regular expression), so the shared behaviour is functions, not a base class.
+- A Python exception in any FMI call becomes fmi2Fatal. The slaves catch everything, log an
+  fmi2Error message and return ``False`` from ``do_step`` (fmi2Discard). An error during
+  initialization cannot change the status of fmi2ExitInitializationMode without being fatal,
+  so it is logged there (status fmi2Error) and every later doStep is refused (fmi2Discard)
+  with the same message.
+- The wrapper forwards log messages only when the master turned logging on
+  (``loggingOn``/``debug_logging=True``); errors are therefore also written to stderr
+  (set ``DRILLSIM_FMU_QUIET=1`` to silence that).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import traceback
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu.enums import Fmi2Status
+
+#: File with the build's default parameter values (the gains tuned for the default case),
+#: written by build_fmu.py into every FMU's resources folder.
+DEFAULTS_FILE = "drillsim_fmu_defaults.json"
+
+# --------------------------------------------------------------------------- units
+# SI unit -> (base-unit exponents, factor to the SI base units, description)
+_BASE_UNITS: dict[str, dict[str, float]] = {
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "m3/s": {"m": 3, "s": -1},
+    "deg": {"rad": 1},
+    "s": {"s": 1},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "1": {},
+}
+#: Canonical order of <UnitDefinitions>.
+UNIT_ORDER = tuple(_BASE_UNITS)
+
+
+def _unit_factors() -> tuple[dict[str, float], dict[str, dict[str, float]]]:
+    """BaseUnit factors and DisplayUnit factors (display = factor · SI), from drillsim.units."""
+    from drillsim.units import DEG, FT, FT_PER_H, FTLBF, GPM, LBF, PSI, RPM
+
+    base_factor = {"deg": DEG}
+    display = {
+        "N": {"lbf": 1.0 / LBF, "klbf": 1.0 / (1000.0 * LBF)},
+        "N.m": {"ft.lbf": 1.0 / FTLBF},
+        "m": {"ft": 1.0 / FT},
+        "m/s": {"ft/h": 1.0 / FT_PER_H},
+        "rad": {"deg": 1.0 / DEG},
+        "rad/s": {"rpm": 1.0 / RPM},
+        "rad/s2": {"rpm/s": 1.0 / RPM},
+        "Pa": {"psi": 1.0 / PSI},
+        "m3/s": {"gpm": 1.0 / GPM},
+        "deg": {"deg": 1.0},
+    }
+    return base_factor, display
+
+
+#: The display unit each SI unit gets by default (oilfield units).
+DEFAULT_DISPLAY_UNIT = {
+    "N": "lbf",
+    "N.m": "ft.lbf",
+    "m": "ft",
+    "m/s": "ft/h",
+    "rad": "deg",
+    "rad/s": "rpm",
+    "rad/s2": "rpm/s",
+    "Pa": "psi",
+    "m3/s": "gpm",
+    "deg": "deg",
+}
+
+
+def _unit_spec(spec: str | tuple[str, str | None]) -> tuple[str, str | None]:
+    if isinstance(spec, tuple):
+        return spec
+    return spec, DEFAULT_DISPLAY_UNIT.get(spec)
+
+
+def finish_model_description(root: Element, units: Mapping[str, str | tuple[str, str | None]]
+                             ) -> Element:
+    """Add ``unit``/``displayUnit`` to every Real and a <UnitDefinitions> block.
+
+    ``units`` maps each Real variable's name to its SI unit (display unit by default from
+    ``DEFAULT_DISPLAY_UNIT``) or to ``(unit, display_unit)``. A Real without a unit is an
+    error (the build must not silently produce a unit-less variable).
+    """
+    base_factor, display = _unit_factors()
+    used: set[str] = set()
+    variables = root.find("ModelVariables")
+    if variables is None:
+        raise ValueError("modelDescription has no ModelVariables")
+    for sv in variables.findall("ScalarVariable"):
+        real = sv.find("Real")
+        if real is None:
+            continue
+        name = sv.get("name", "")
+        if name not in units:
+            raise ValueError(f"Real variable {name!r} has no unit")
+        unit, disp = _unit_spec(units[name])
+        if unit not in _BASE_UNITS:
+            raise ValueError(f"variable {name!r}: unit {unit!r} is not defined")
+        if disp is not None and disp not in display.get(unit, {}):
+            raise ValueError(f"variable {name!r}: display unit {disp!r} is not one of {unit!r}")
+        real.set("unit", unit)
+        if disp is not None:
+            real.set("displayUnit", disp)
+        used.add(unit)
+    for old in root.findall("UnitDefinitions"):
+        root.remove(old)
+    defs = Element("UnitDefinitions")
+    for unit in UNIT_ORDER:
+        if unit not in used:
+            continue
+        u = SubElement(defs, "Unit", {"name": unit})
+        attrs = {k: str(v) for k, v in _BASE_UNITS[unit].items()}
+        if unit in base_factor:
+            attrs["factor"] = repr(base_factor[unit])
+        if attrs:
+            SubElement(u, "BaseUnit", attrs)
+        for dname, factor in display.get(unit, {}).items():
+            SubElement(u, "DisplayUnit", {"name": dname, "factor": repr(factor)})
+    # FMI 2.0 schema order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ...
+    children = list(root)
+    index = 0
+    for i, child in enumerate(children):
+        if child.tag in ("ModelExchange", "CoSimulation"):
+            index = i + 1
+    root.insert(index, defs)
+    return root
+
+
+# --------------------------------------------------------------------------- defaults
+
+
+def load_defaults(resources: str | os.PathLike[str] | None, model: str) -> dict[str, Any]:
+    """The build's default parameters for ``model`` (empty when the file is absent)."""
+    if not resources:
+        return {}
+    path = Path(resources) / DEFAULTS_FILE
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    section = data.get(model, {})
+    return section if isinstance(section, dict) else {}
+
+
+class Parameters:
+    """Remembers which parameters the master set (``explicit``): a parameter left alone may
+    take its value from the case file instead."""
+
+    def __init__(self) -> None:
+        self.explicit: set[str] = set()
+
+    def setter(self, owner: object, name: str) -> Callable[[Any], None]:
+        def set_value(value: Any) -> None:
+            setattr(owner, name, value)
+            self.explicit.add(name)
+
+        return set_value
+
+
+# --------------------------------------------------------------------------- errors
+
+
+class FmuError(Exception):
+    """An error with a message meant for the user as is (names the variable/parameter)."""
+
+
+def finite_inputs(values: Iterable[tuple[str, float]], allow_nan: Iterable[str] = ()) -> None:
+    """Raise FmuError naming the first input that is not finite (NaN allowed for some)."""
+    nan_ok = set(allow_nan)
+    for name, value in values:
+        v = float(value)
+        if math.isnan(v) and name in nan_ok:
+            continue
+        if not math.isfinite(v):
+            raise FmuError(f"input {name} must be finite, got {v!r}")
+
+
+def describe(exc: BaseException, what: str) -> str:
+    """One message for an exception: ours and drillsim's as they are, others with a traceback."""
+    from_drillsim = type(exc).__module__.startswith("drillsim.")
+    if isinstance(exc, FmuError) or from_drillsim or isinstance(exc, ValueError):
+        return f"{what}: {exc}"
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return f"{what}: unexpected {type(exc).__name__}: {exc}\n{tb}"
+
+
+def report_error(slave: Any, message: str) -> str:
+    """Log ``message`` with status fmi2Error (and to stderr unless DRILLSIM_FMU_QUIET=1)."""
+    slave.log(message, Fmi2Status.error)
+    if os.environ.get("DRILLSIM_FMU_QUIET", "") in ("", "0"):
+        print(f"[{slave.modelName} {slave.instance_name}] ERROR: {message}", file=sys.stderr,
+              flush=True)
+    return message
+
+
+def check_time(current_time: float, fmu_time: float, step_size: float) -> None:
+    """The master's communication point must be the FMU's time (else it skipped a rollback)."""
+    if not (math.isfinite(step_size) and step_size > 0.0):
+        raise FmuError(f"communication step size must be > 0 and finite, got {step_size!r}")
+    tol = max(1e-9 * max(1.0, abs(fmu_time)), 1e-6 * step_size)
+    if not abs(current_time - fmu_time) <= tol:
+        raise FmuError(f"doStep at t = {current_time!r} s, but the FMU is at t = {fmu_time!r} s "
+                       "(restore an earlier state with fmi2SetFMUstate to go back)")
+
+
+# --------------------------------------------------------------------------- slave plumbing
+# The slaves keep three private attributes: ``_ready`` (initialized successfully),
+# ``_failure`` (the message of the error that stopped it, or None) and ``_time`` (the FMU's
+# time: the start time, then the end of the last successful step).
+
+
+def initialize(slave: Any, what: str, init: Callable[[], None]) -> None:
+    """Run ``init`` for fmi2ExitInitializationMode; an error is logged and remembered."""
+    try:
+        init()
+    except Exception as exc:  # every error becomes a logged message, never fmi2Fatal
+        slave._ready = False
+        slave._failure = report_error(slave, describe(exc, f"{what} initialization failed"))
+    else:
+        slave._ready = True
+        slave._failure = None
+
+
+def step(slave: Any, current_time: float, step_size: float,
+         advance: Callable[[float, float], None]) -> bool:
+    """fmi2DoStep: ``advance(current_time, step_size)`` computes and commits the new outputs
+    (it must change nothing when it raises). Returns False (fmi2Discard) on any error."""
+    if slave._failure is not None or not slave._ready:
+        reason = slave._failure or "the FMU was not initialized"
+        report_error(slave, f"doStep at t = {current_time:g} s refused: {reason}")
+        return False
+    try:
+        check_time(current_time, slave._time, step_size)
+        advance(current_time, step_size)
+    except Exception as exc:
+        report_error(slave, describe(exc, f"doStep at t = {current_time:g} s"))
+        return False
+    slave._time = current_time + step_size
+    return True
+
+
+def capture(slave: Any, names: Iterable[str], inner: Any) -> dict[str, Any]:
+    """FMU state: time, status, the values of ``names`` (inputs and outputs) and ``inner``
+    (the JSON-serialisable state of the wrapped drillsim objects, None before init)."""
+    return {"time": slave._time, "ready": slave._ready, "failure": slave._failure,
+            "values": {n: getattr(slave, n) for n in names}, "inner": inner}
+
+
+def restore(slave: Any, state: Mapping[str, Any], restore_inner: Callable[[Any], None]) -> None:
+    """Undo :func:`capture`; a state that does not fit is logged and stops the FMU."""
+    try:
+        if bool(state["ready"]) != bool(slave._ready):
+            raise FmuError("the state comes from an instance in another phase "
+                           "(initialized or not)")
+        if slave._ready:
+            restore_inner(state["inner"])
+        for name, value in state["values"].items():
+            setattr(slave, name, value)
+        slave._time = float(state["time"])
+        slave._failure = state["failure"]
+    except Exception as exc:  # a bad state must not be fatal: refuse further steps
+        slave._failure = report_error(slave, describe(exc, "fmi2SetFMUstate failed"))
