@@ -134,22 +134,20 @@ def row_times(diag: np.ndarray, off: np.ndarray, x: np.ndarray, i: int) -> float
 @jit
 def effective_rhs(force: np.ndarray, md: np.ndarray, mo: np.ndarray, cd: np.ndarray,
                   co_: np.ndarray, u: np.ndarray, v: np.ndarray, a: np.ndarray,
-                  co: np.ndarray, out: np.ndarray) -> None:
-    """F_eff = F + M(a₀U + a₂U̇ + a₃Ü) + C(a₁U + a₄U̇ + a₅Ü) for tridiagonal M and C."""
+                  co: np.ndarray, out: np.ndarray, pm: np.ndarray, pc: np.ndarray) -> None:
+    """F_eff = F + M(a₀U + a₂U̇ + a₃Ü) + C(a₁U + a₄U̇ + a₅Ü) for tridiagonal M and C
+    (``pm``, ``pc`` are work arrays)."""
     n = u.size
     a0, a1, a2, a3, a4, a5 = co[0], co[1], co[2], co[3], co[4], co[5]
     for i in range(n):
-        pm = a0 * u[i] + a2 * v[i] + a3 * a[i]
-        pc = a1 * u[i] + a4 * v[i] + a5 * a[i]
-        s = force[i] + md[i] * pm + cd[i] * pc
+        pm[i] = a0 * u[i] + a2 * v[i] + a3 * a[i]
+        pc[i] = a1 * u[i] + a4 * v[i] + a5 * a[i]
+    for i in range(n):
+        s = force[i] + md[i] * pm[i] + cd[i] * pc[i]
         if i > 0:
-            qm = a0 * u[i - 1] + a2 * v[i - 1] + a3 * a[i - 1]
-            qc = a1 * u[i - 1] + a4 * v[i - 1] + a5 * a[i - 1]
-            s += mo[i - 1] * qm + co_[i - 1] * qc
+            s += mo[i - 1] * pm[i - 1] + co_[i - 1] * pc[i - 1]
         if i < n - 1:
-            qm = a0 * u[i + 1] + a2 * v[i + 1] + a3 * a[i + 1]
-            qc = a1 * u[i + 1] + a4 * v[i + 1] + a5 * a[i + 1]
-            s += mo[i] * qm + co_[i] * qc
+            s += mo[i] * pm[i + 1] + co_[i] * pc[i + 1]
         out[i] = s
 
 
@@ -181,6 +179,11 @@ def solve_blocks(ead: np.ndarray, eao: np.ndarray, etd: np.ndarray, eto: np.ndar
             ut_ = eto[i] if i < n - 1 else 0.0
         r1 = ba[i]
         r2 = bt[i]
+        if fixa[i] != 0.0 and fixt[i] != 0.0:
+            p11 = p12 = p21 = p22 = 0.0
+            q1, q2 = r1, r2
+            x11[i], x12[i], x21[i], x22[i], y1[i], y2[i] = 0.0, 0.0, 0.0, 0.0, q1, q2
+            continue
         if i > 0:
             a11 -= la * p11
             a12 -= la * p12
@@ -289,8 +292,8 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
         ba[0] -= hook_n
         bt[0] += torque_nm
         bt[last] -= motor_torque
-        effective_rhs(ba, mad, mao, cad, cao, ua, va, aa, co, ra)
-        effective_rhs(bt, mtd, mto, ctd, cto, ut, vt, at, co, rt)
+        effective_rhs(ba, mad, mao, cad, cao, ua, va, aa, co, ra, x11, x12)
+        effective_rhs(bt, mtd, mto, ctd, cto, ut, vt, at, co, rt, x11, x12)
         contact = sc[S_CONTACT] > 0.5
         bit_stick = sc[S_BIT_STICK] > 0.5
         if bit_cap <= 0.0:
