@@ -20,8 +20,8 @@ sim = Simulation(case)
 hook = sim.static_hook_load_n
 trace = []
 # on bottom, motor running, WOB building, top drive breaking the string loose: every branch
-for k in range(30):
-    out = sim.step(hook - 2000.0 * k, 6000.0, 0.02, 0.01)
+for k in range(80):
+    out = sim.step(hook - min(5000.0 * k, 150e3), 6000.0, 0.02, 0.01)
     trace.append([out["tool_face"], out["wob"], out["surface_torque"], out["bit_speed"]])
 print(json.dumps({"numba": HAVE_NUMBA, "trace": trace, "state": sim.get_state()}))
 """
@@ -41,6 +41,7 @@ def test_compiled_and_pure_python_kernels_agree() -> None:
     compiled = _run(pure=False)
     pure = _run(pure=True)
     assert compiled["numba"] and not pure["numba"]
+    assert compiled["trace"][-1][1] > 1e5  # the bit is on bottom with WOB: that branch ran
     a, b = np.array(compiled["trace"]), np.array(pure["trace"])
     scale = np.maximum(np.abs(a).max(axis=0), 1e-30)
     assert np.max(np.abs(a - b) / scale) < 1e-9
