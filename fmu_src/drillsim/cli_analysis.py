@@ -1,0 +1,205 @@
+"""Command line for the dead-time/time-constant tools: ``step-test``, ``sweep``, ``study``.
+
+``register(subparsers)`` adds the three subcommands to ``drillsim``'s parser (cli.py); each
+sets ``func`` to a handler returning the exit status. Bad input raises DrillsimError, which
+``drillsim.cli.main`` prints as one line (exit 2). ``main(argv)`` runs them standalone
+(``python -m drillsim.cli_analysis``) with the same error handling.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import DrillsimError, SimulationError
+
+UNITS = ("Units: times s, speeds rpm, depths ft (bit depth = measured depth of the bit), angles "
+         "deg, torques ft·lbf; set values in the case file's units (named in each key).")
+
+
+def _show_progress(args: argparse.Namespace) -> bool:
+    return (not args.quiet and sys.stderr.isatty()) or args.progress
+
+
+def _cmd_step_test(args: argparse.Namespace) -> int:
+    from .analysis import plot_step_test, step_test
+    from .case import load_case
+
+    case = load_case(args.case)
+    if args.wob_lbf is not None:  # bit on bottom: hole depth = bit depth
+        from .model import build_model
+        from .units import FT
+
+        case = case.with_overrides(
+            {"well.hole_depth_ft": build_model(case).string_length_m / FT})
+    result = step_test(case, method=args.method, rpm=args.rpm, move_deg=args.move_deg,
+                       flow_gpm=args.flow_gpm, wob_lbf=args.wob_lbf)
+    summary = result.summary()
+    if args.plot:
+        plot_step_test(result, Path(args.plot))
+    if args.json:
+        print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                          for k, v in summary.items()}, indent=2))
+    else:
+        print(f"dead_time_s {summary['dead_time_s']:.3f}")
+        print(f"time_constant_s {summary['time_constant_s']:.3f}")
+        print(f"analytical_time_constant_s {summary['analytical_time_constant_s']:.3f}")
+        print(f"method {summary['method']}")
+        extra = (f"{case.source}: bit {summary['bit_depth_ft']:,.0f} ft, {result.nodes} nodes, "
+                 f"{summary['rpm']:g} rpm; string delta torque "
+                 f"{summary['string_delta_torque_ftlbf']:,.0f} ft·lbf, steady twist "
+                 f"{summary['steady_twist_deg']:,.0f} deg")
+        if args.method == "position":
+            extra += (f", move {summary['top_drive_move_deg']:,.0f} deg at the top drive → "
+                      f"{summary['housing_move_deg']:,.0f} deg at the housing")
+        if result.fit is not None:
+            extra += (f"; FOPDT fit T_d {result.fit.dead_time_s:.3f} s, τ "
+                      f"{result.fit.time_constant_s:.3f} s, gain {result.fit.gain:.3f}, error "
+                      f"{100 * result.fit.nrmse:.1f} %")
+        extra += f"; {result.simulated_s:g} s simulated in {result.wall_s:.2f} s"
+        if args.plot:
+            extra += f"; wrote {args.plot}"
+        print(extra, file=sys.stderr)
+        for note in result.notes:
+            print(f"drillsim: note: {note}", file=sys.stderr)
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from .sweep import make_spec, plot_sweep, run_sweep
+
+    if args.md_ft is None and not args.set:
+        raise DrillsimError("give --md-ft START:STOP:STEP and/or --set KEY=START:STOP:STEP",
+                            where="sweep")
+    spec = make_spec(args.case, args.md_ft, args.set,
+                     hole_offset_ft=None if args.on_bottom else args.off_bottom_ft,
+                     method=args.method, rpm=args.rpm, move_deg=args.move_deg)
+    out = Path(args.output) if args.output else Path(Path(spec.case.source).stem + "_sweep.csv")
+    n = len(spec.points())
+    began = time.perf_counter()
+    rows = run_sweep(spec, workers=args.workers, scheduler=args.scheduler, output=out,
+                     resume=not args.no_resume, progress=_show_progress(args))
+    wall = time.perf_counter() - began
+    failed = [r for r in rows if r.get("error")]
+    msg = f"{spec.case.source}: {n} cases in {wall:.1f} s; wrote {out}"
+    if args.plot:
+        x = "md_ft" if spec.md_ft is not None or not spec.sets else next(iter(spec.sets))
+        plot_sweep(rows, Path(args.plot), x=x, title=Path(spec.case.source).stem)
+        msg += f" and {args.plot}"
+    print(msg)
+    for r in failed:
+        params = ", ".join(f"{k}={r.get(k)}" for k in spec.keys)
+        print(f"drillsim: case failed ({params}): {r['error']}", file=sys.stderr)
+    return 1 if failed and len(failed) == len(rows) else 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from .studies import STUDIES, run_studies
+
+    names = list(STUDIES) if args.name == "all" else [args.name]
+    run_studies(names, Path(args.out), workers=args.workers, scheduler=args.scheduler,
+                progress=_show_progress(args), markdown=args.markdown)
+    return 0
+
+
+def _step_options(p: argparse.ArgumentParser, method_default: str = "position") -> None:
+    p.add_argument("--rpm", type=float, default=60.0,
+                   help="top-drive speed of the step or of the move [rpm] (default 60)")
+    p.add_argument("--method", choices=("position", "speed"), default=method_default,
+                   help="position: 0 -> RPM -> 0 move, housing angle (thesis); speed: 0 -> RPM "
+                   "step, housing speed (default %(default)s)")
+    p.add_argument("--move-deg", type=float,
+                   help="top-drive move of the position test [deg] (default: the steady "
+                   "wind-up twist plus one turn, rounded up to whole turns)")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``step-test``, ``sweep`` and ``study`` to drillsim's subcommands."""
+    from .studies import STUDIES
+
+    p = subparsers.add_parser(
+        "step-test", help="dead time and time constant of a case (MODEL §8)",
+        description="Simulate a top-drive speed step (and, for --method position, a "
+        "0 -> RPM -> 0 positional move) on a case and identify the dead time T_d and the "
+        "time constant tau of the motor housing (the tool face), with the analytical tau of "
+        "thesis Eq. 57 from the string delta torque. Prints dead_time_s, time_constant_s, "
+        "analytical_time_constant_s, method (plain, or --json with details).", epilog=UNITS)
+    p.add_argument("case", help="case TOML or bundled case name")
+    _step_options(p)
+    p.add_argument("--flow-gpm", type=float, default=0.0, help="pump flow [gpm] (default 0)")
+    p.add_argument("--wob-lbf", type=float,
+                   help="put the bit on bottom and slack off this WOB [lbf] before the step")
+    p.add_argument("--json", action="store_true", help="JSON with all details")
+    p.add_argument("--plot", metavar="OUT.png",
+                   help="set point, top-drive and housing response, T_d and tau marked")
+    p.set_defaults(func=_cmd_step_test)
+
+    p = subparsers.add_parser(
+        "sweep", help="T_d, tau and analytical tau over bit depths or case keys",
+        description="Run the step test over bit depths (--md-ft START:STOP:STEP, inclusive; "
+        "the hole is --off-bottom-ft deeper, 50 ft by default) and/or case keys (--set "
+        "section.key=START:STOP:STEP, repeatable; the Cartesian product). Writes a CSV "
+        "md_ft,<keys>,dead_time_s,time_constant_s,analytical_time_constant_s,... (a failing "
+        "case keeps its row with an error column); points already in the output are "
+        "skipped (resume).", epilog=UNITS)
+    p.add_argument("case", help="case TOML or bundled case name")
+    p.add_argument("--md-ft", metavar="START:STOP:STEP", help="bit depths [ft]")
+    p.add_argument("--set", action="append", metavar="KEY=START:STOP:STEP",
+                   help="sweep a numeric case key (e.g. friction.open_hole=0.1:0.5:0.1)")
+    _step_options(p)
+    p.add_argument("--off-bottom-ft", type=float, default=50.0,
+                   help="hole depth = bit depth + this [ft] (default 50: off bottom)")
+    p.add_argument("--on-bottom", action="store_true", help="hole depth = bit depth")
+    p.add_argument("--workers", type=int, help="local worker processes (default: CPU count; "
+                   "1 = in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask distributed scheduler (tcp://host:8786) instead of local processes")
+    p.add_argument("-o", "--output", help="CSV file (default: CASE_sweep.csv here)")
+    p.add_argument("--plot", metavar="OUT.png", help="also plot T_d, tau, analytical tau")
+    p.add_argument("--no-resume", action="store_true", help="recompute every point")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    p.set_defaults(func=_cmd_sweep)
+
+    p = subparsers.add_parser(
+        "study", help="reproduce a thesis study (CSV + PNG into --out)",
+        description="Thesis studies (MODEL §10): " + ", ".join(STUDIES) + "; 'all' runs "
+        "every one and writes validation.md into --out.", epilog=UNITS)
+    p.add_argument("name", choices=[*STUDIES, "all"], help="study name, or all")
+    p.add_argument("--out", default="studies", help="output folder (default ./studies)")
+    p.add_argument("--workers", type=int, help="local worker processes for sweeps")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler for sweeps")
+    p.add_argument("--markdown", action="store_true",
+                   help="also write validation.md (always with 'all')")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    p.set_defaults(func=_cmd_study)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="drillsim", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    register(sub)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (DrillsimError, SimulationError) as exc:
+        print(f"drillsim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("drillsim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

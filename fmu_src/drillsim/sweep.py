@@ -1,0 +1,359 @@
+"""Sweeps of the step test over bit depths and case keys, on any ``concurrent.futures`` executor.
+
+A sweep is the Cartesian product of ``--md-ft START:STOP:STEP`` (bit depth; the hole depth
+follows at ``bit + hole_offset_ft``, 50 ft off bottom by default, so every point is off
+bottom alike) and any number of ``--set section.key=START:STOP:STEP`` ranges. Each point runs
+:func:`drillsim.analysis.step_test` in a worker. The executor is a local
+``ProcessPoolExecutor`` (``workers``) or, given a scheduler address, a Dask distributed
+``Client(address).get_executor()`` (the ``[dask]`` extra); both return the same table,
+sorted by the swept values. A failing point keeps its parameters with an ``error`` column and
+NaN results; the others go on. The CSV is rewritten atomically after every finished point,
+so an interrupted sweep can be resumed: points already in the output file (without error)
+are skipped.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from itertools import product
+from pathlib import Path
+from typing import Any
+
+from .case import SCHEMA, Case, load_case
+from .errors import DrillsimError, SimulationError
+
+#: First columns of the sweep CSV (INTERFACE.md §4), then the swept keys, then these extras.
+RESULT_COLUMNS = ("md_ft", "dead_time_s", "time_constant_s", "analytical_time_constant_s")
+EXTRA_COLUMNS = (
+    "method", "rpm", "raw_dead_time_s", "raw_time_constant_s", "fit_gain", "fit_dead_time_s",
+    "fit_time_constant_s", "fit_nrmse", "speed_dead_time_s", "speed_time_constant_s",
+    "string_delta_torque_ftlbf", "steady_twist_deg", "move_deg", "housing_move_deg",
+    "wob_lbf", "nodes", "simulated_s", "wall_s", "notes", "error",
+)
+MAX_POINTS = 100_000
+MD_KEY = "md_ft"
+
+
+def parse_range(text: str, what: str = "--md-ft") -> list[float]:
+    """``START:STOP:STEP`` (inclusive of STOP when it is on the grid) or a single value."""
+    parts = [p.strip() for p in str(text).split(":")]
+    try:
+        nums = [float(p) for p in parts]
+    except ValueError:
+        raise DrillsimError(f"{text!r}: expected START:STOP:STEP (numbers) or one number",
+                            where=what) from None
+    if not all(math.isfinite(x) for x in nums):
+        raise DrillsimError(f"{text!r}: values must be finite", where=what)
+    if len(nums) == 1:
+        return nums
+    if len(nums) != 3:
+        raise DrillsimError(f"{text!r}: expected START:STOP:STEP", where=what)
+    start, stop, step = nums
+    if step == 0:
+        raise DrillsimError(f"{text!r}: STEP must not be zero", where=what)
+    n = math.floor((stop - start) / step + 1e-9)
+    if n < 0:
+        raise DrillsimError(f"{text!r}: empty range (STOP is not reached from START with "
+                            f"STEP {step:g})", where=what)
+    if n + 1 > MAX_POINTS:
+        raise DrillsimError(f"{text!r}: {n + 1} points; at most {MAX_POINTS}", where=what)
+    return [round(start + i * step, 10) for i in range(n + 1)]
+
+
+def parse_set(text: str) -> tuple[str, list[float]]:
+    """``section.key=START:STOP:STEP`` → (key, values); the key must be a numeric case key."""
+    key, eq, rng = str(text).partition("=")
+    key = key.strip()
+    if not eq or not key or not rng.strip():
+        raise DrillsimError(f"{text!r}: expected section.key=START:STOP:STEP", where="--set")
+    check_key(key)
+    return key, parse_range(rng, f"--set {key}")
+
+
+def check_key(key: str) -> None:
+    """A sweepable key: an existing ``section.key`` of the case schema holding a number."""
+    section, dot, name = key.partition(".")
+    if not dot or section not in SCHEMA or name not in SCHEMA[section]:
+        known = ", ".join(f"{s}.{k}" for s, keys in SCHEMA.items() for k, v in keys.items()
+                          if _numeric(v.kind))
+        raise DrillsimError(f"unknown case key {key!r}; numeric keys: {known}", where="--set")
+    if not _numeric(SCHEMA[section][name].kind):
+        raise DrillsimError(f"{key!r} is not a numeric key", where="--set")
+
+
+def _numeric(kind: Any) -> bool:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    return float in kinds or int in kinds
+
+
+@dataclass
+class SweepSpec:
+    """What to sweep: the case, the grid and the step-test options."""
+
+    case: Case
+    md_ft: list[float] | None
+    sets: dict[str, list[float]] = field(default_factory=dict)
+    hole_offset_ft: float | None = 50.0
+    step_options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def keys(self) -> list[str]:
+        return ([MD_KEY] if self.md_ft is not None else []) + list(self.sets)
+
+    def points(self) -> list[dict[str, float]]:
+        axes = ([self.md_ft] if self.md_ft is not None else []) + list(self.sets.values())
+        if not axes:
+            raise DrillsimError("nothing to sweep: give --md-ft and/or --set", where="sweep")
+        combos = list(product(*axes))
+        if len(combos) > MAX_POINTS:
+            raise DrillsimError(f"{len(combos)} points; at most {MAX_POINTS}", where="sweep")
+        return [dict(zip(self.keys, c, strict=True)) for c in combos]
+
+    def overrides(self, point: dict[str, float]) -> dict[str, Any]:
+        """Case overrides of one point (bit depth and hole depth for md_ft)."""
+        out: dict[str, Any] = {}
+        for key, value in point.items():
+            if key == MD_KEY:
+                out["string.bit_depth_ft"] = value
+                if self.hole_offset_ft is not None:
+                    out["well.hole_depth_ft"] = value + self.hole_offset_ft
+            else:
+                kind = SCHEMA[key.split(".")[0]][key.split(".")[1]].kind
+                out[key] = int(round(value)) if kind is int else value
+        return out
+
+
+def make_spec(case: Case | str | Path, md_ft: str | Sequence[float] | None = None,
+              sets: Iterable[str] | dict[str, Sequence[float]] | None = None,
+              hole_offset_ft: float | None = 50.0, **step_options: Any) -> SweepSpec:
+    """Check a sweep specification up front (before any worker starts)."""
+    if isinstance(case, (str, Path)):
+        case = load_case(case)
+    md = parse_range(md_ft) if isinstance(md_ft, str) else (
+        None if md_ft is None else [float(x) for x in md_ft])
+    if md is not None and not md:
+        raise DrillsimError("empty --md-ft list", where="--md-ft")
+    parsed: dict[str, list[float]] = {}
+    if isinstance(sets, dict):
+        for key, values in sets.items():
+            check_key(key)
+            vals = [float(v) for v in values]
+            if not vals:
+                raise DrillsimError(f"empty range for {key}", where="--set")
+            parsed[key] = vals
+    else:
+        for item in sets or ():
+            key, values = parse_set(item)
+            if key in parsed:
+                raise DrillsimError(f"{key} given twice", where="--set")
+            parsed[key] = values
+    if md is not None and ("string.bit_depth_ft" in parsed or "well.hole_depth_ft" in parsed):
+        raise DrillsimError("--md-ft sets string.bit_depth_ft and well.hole_depth_ft; do not "
+                            "also --set them", where="--set")
+    spec = SweepSpec(case, md, parsed, hole_offset_ft, dict(step_options))
+    points = spec.points()
+    # validate the values of the first and last point against the schema (ranges)
+    for point in (points[0], points[-1]):
+        case.with_overrides(spec.overrides(point))
+    return spec
+
+
+# --------------------------------------------------------------------------- worker
+
+
+def run_point(case: Case, overrides: dict[str, Any], point: dict[str, float],
+              step_options: dict[str, Any]) -> dict[str, Any]:
+    """One sweep point (runs in a worker): the step test, or the error, as a CSV row."""
+    from .analysis import step_test
+    from .units import FT
+
+    row: dict[str, Any] = dict(point)
+    try:
+        result = step_test(case.with_overrides(overrides), **step_options)
+        summary = result.summary()
+        row.setdefault(MD_KEY, result.length_m / FT)
+        for col in RESULT_COLUMNS[1:] + EXTRA_COLUMNS:
+            if col in summary:
+                row[col] = summary[col]
+        row["error"] = ""
+    except (DrillsimError, SimulationError, ValueError, ArithmeticError, RuntimeError) as exc:
+        for col in RESULT_COLUMNS[1:]:
+            row[col] = math.nan
+        row.setdefault(MD_KEY, overrides.get("string.bit_depth_ft", math.nan))
+        row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+    return row
+
+
+# --------------------------------------------------------------------------- running
+
+
+def dask_executor(address: str) -> tuple[Executor, Callable[[], None]]:
+    """A ``concurrent.futures`` executor on a Dask distributed scheduler (and its closer)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise DrillsimError("--scheduler needs Dask distributed: pip install 'drillsim[dask]'",
+                            where="--scheduler") from None
+    try:
+        client = Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise DrillsimError(f"cannot connect to the Dask scheduler {address!r} ({exc})",
+                            where="--scheduler") from None
+    return client.get_executor(pure=False), client.close
+
+
+def _key(point: dict[str, Any], keys: Sequence[str]) -> tuple[float, ...]:
+    return tuple(round(float(point[k]), 6) for k in keys)
+
+
+def read_existing(path: Path, keys: Sequence[str]) -> dict[tuple[float, ...], dict[str, Any]]:
+    """Rows of an earlier sweep file without an error, by their swept values."""
+    done: dict[tuple[float, ...], dict[str, Any]] = {}
+    if not Path(path).is_file():
+        return done
+    with Path(path).open(newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            if row.get("error"):
+                continue
+            try:
+                key = _key(row, keys)
+            except (KeyError, TypeError, ValueError):
+                continue
+            parsed: dict[str, Any] = {}
+            for col, value in row.items():
+                try:
+                    parsed[col] = float(value)
+                except (TypeError, ValueError):
+                    parsed[col] = value
+            done[key] = parsed
+    return done
+
+
+def columns_for(spec: SweepSpec) -> list[str]:
+    return [MD_KEY, *spec.sets, *RESULT_COLUMNS[1:], *EXTRA_COLUMNS]
+
+
+def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | None = None,
+              executor: Executor | None = None, output: Path | None = None,
+              resume: bool = True, progress: bool = False) -> list[dict[str, Any]]:
+    """Run every point; returns the rows sorted by the swept values (CSV written if output)."""
+    from .timeseries import write_csv
+
+    points = spec.points()
+    keys = spec.keys
+    cols = columns_for(spec)
+    rows: dict[tuple[float, ...], dict[str, Any]] = {}
+    if output is not None and resume:
+        wanted = {_key(p, keys) for p in points}
+        rows = {k: v for k, v in read_existing(Path(output), keys).items() if k in wanted}
+    todo = [p for p in points if _key(p, keys) not in rows]
+
+    def ordered() -> list[dict[str, Any]]:
+        order = {_key(p, keys): i for i, p in enumerate(points)}
+        return [rows[k] for k in sorted(rows, key=lambda k: order.get(k, math.inf))]
+
+    def save() -> None:
+        if output is not None:
+            write_csv(Path(output), ordered(), cols)
+
+    if workers is not None and workers < 1:
+        raise DrillsimError(f"must be >= 1, got {workers}", where="--workers")
+    close: Callable[[], None] = lambda: None  # noqa: E731
+    own = executor is None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="case",
+                   desc="sweep", leave=False)
+    try:
+        if todo and executor is None:
+            if scheduler:
+                executor, close = dask_executor(scheduler)
+            elif workers == 1:
+                executor = None
+            else:
+                executor = ProcessPoolExecutor(max_workers=workers)
+        if todo and executor is None:  # in-process, serial
+            for p in todo:
+                rows[_key(p, keys)] = run_point(spec.case, spec.overrides(p), p,
+                                                spec.step_options)
+                save()
+                if bar is not None:
+                    bar.update(1)
+        elif todo:
+            futures: dict[Future, dict[str, float]] = {
+                executor.submit(run_point, spec.case, spec.overrides(p), p, spec.step_options): p
+                for p in todo}
+            for fut in as_completed(futures):
+                p = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as exc:  # a worker died or could not unpickle: keep going
+                    row = {**p, **{c: math.nan for c in RESULT_COLUMNS[1:]},
+                           "error": f"{type(exc).__name__}: {exc}".replace("\n", " ")}
+                rows[_key(p, keys)] = row
+                save()
+                if bar is not None:
+                    bar.update(1)
+        save()
+    finally:
+        if bar is not None:
+            bar.close()
+        if own and executor is not None and isinstance(executor, ProcessPoolExecutor):
+            executor.shutdown(wait=True, cancel_futures=True)
+        close()
+    return ordered()
+
+
+def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, x: str = MD_KEY, title: str = "",
+               reference: Sequence[tuple[float, float]] | None = None,
+               reference_label: str = "") -> None:
+    """T_d, τ and analytical τ against ``x`` (PNG, atomic)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .timeseries import atomic_write
+
+    def num(v: Any) -> float:
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return math.nan
+
+    rows = sorted(rows, key=lambda r: num(r.get(x)))
+    xs = [num(r.get(x)) for r in rows]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for col, label, style in (("dead_time_s", "dead time T_d", "o-"),
+                              ("time_constant_s", "time constant τ", "s-"),
+                              ("analytical_time_constant_s", "analytical τ (Eq. 57)", "^--"),
+                              ("fit_time_constant_s", "FOPDT-fit τ", "x:"),
+                              ("fit_dead_time_s", "FOPDT-fit T_d", "+:")):
+        ys = [num(r.get(col)) for r in rows]
+        if any(math.isfinite(y) for y in ys):
+            ax.plot(xs, ys, style, label=label, lw=1.2, ms=4)
+    if reference:
+        rx, ry = zip(*reference, strict=True)
+        ax.plot(rx, ry, "k*-", lw=0.8, label=reference_label or "reference")
+    failed = [xx for xx, r in zip(xs, rows, strict=True) if r.get("error")]
+    for xx in failed:
+        ax.axvline(xx, color="red", alpha=0.3, lw=3)
+    ax.set_xlabel(x.replace("_ft", " [ft]") if x == MD_KEY else x)
+    ax.set_ylabel("time [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+
+    def write(tmp: Path) -> None:
+        fig.savefig(tmp, dpi=110, format="png")
+
+    atomic_write(Path(path), write)
+    plt.close(fig)
