@@ -23,7 +23,9 @@ factored once at start-up (a bit on bottom only changes the last pivot). The
 bit/rock contact is a unilateral spring k_rock handled in the same active set. A string at rest
 under loads below breakaway therefore stays exactly at rest (no creep), and there is no
 regularisation parameter to tune. Normal forces use the tension at the start of the step;
-bit and motor torques use the WOB at the start of the step (explicit, one step lag).
+the bit's torsional capacity (no motor) the WOB at the start of the step (one step lag); the
+motor's reactive torque and the cutting follow the WOB of the current iterate (implicit: the
+cutting bit acts as the rock spring in series with a cutting damper).
 
 The bit: with a motor and flow, the string's bottom node gets the stator's reactive torque
 −min(TOB, T_stall). Without a motor (or with no flow, rotor locked) the bit is a torsional
@@ -261,7 +263,6 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
     t11, t12, t22 = wk[W_T11], wk[W_T12], wk[W_T22]
     x11, x12, x21, x22, y1, y2 = wk[W_X11], wk[W_X12], wk[W_X21], wk[W_X22], wk[W_Y1], wk[W_Y2]
     last_plain_inv = ea_ipiv[last]
-    last_contact_inv = 1.0 / (ead[last] + k_rock - eao[last - 1] * ea_cp[last - 1])
     # direction tolerance of the slip iteration; contact speeds below v_eps (m/s, rad/s at the
     # bit) are round-off, not motion; v_floor caps the Newton damping of a node just released
     dir_tol = 1e-6
@@ -280,6 +281,7 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
         tob_demand = torque_on_bit(mu_b, wob, d_bit)
         motor_torque = 0.0
         bit_cap = 0.0
+        stall_torque = torque_per_pa * stall_pa
         if has_motor:
             stall_torque = torque_per_pa * stall_pa
             motor_torque = tob_demand if tob_demand < stall_torque else stall_torque
@@ -291,7 +293,6 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
             bt[i] = 0.0
         ba[0] -= hook_n
         bt[0] += torque_nm
-        bt[last] -= motor_torque
         effective_rhs(ba, mad, mao, cad, cao, ua, va, aa, co, ra, x11, x12)
         effective_rhs(bt, mtd, mto, ctd, cto, ut, vt, at, co, rt, x11, x12)
         contact = sc[S_CONTACT] > 0.5
@@ -317,6 +318,15 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                 t11[i] = a1 * c * (1.0 - fda[i] * fda[i])
                 t12[i] = -a1 * c * r * fda[i] * fdt[i]
                 t22[i] = a1 * c * r * r * (1.0 - fdt[i] * fdt[i])
+        # the rock under a cutting bit is a spring k_rock in series with the cutting "damper":
+        # WOB⁺ = k_rock (x⁺ − H − dt·ROP⁺), ROP = β·WOB (β the secant rate per unit WOB), so
+        # the bit sees k_contact = k_rock/(1 + k_rock·dt·β) (implicit in the hole depth)
+        k_contact = k_rock
+        beta_cut = 0.0
+        omega0 = vt[last] + sc[S_MOTOR_SPEED]
+        if wob > 0.0 and omega0 > threshold:
+            beta_cut = cutting_rate(omega0, torque_on_bit(mu_b, wob, d_bit), a_bit, csf) / wob
+            k_contact = k_rock / (1.0 + k_rock * dt * beta_cut)
         converged = False
         it = 0
         while it < max_iter:
@@ -342,6 +352,8 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                         pt = a1 * ut[i] + a4 * vt[i] + a5 * at[i]
                         ba[i] += fk[i] * fda[i] + (t11[i] * pa + t12[i] * pt) / a1
                         bt[i] += fk[i] * radius[i] * fdt[i] + (t12[i] * pa + t22[i] * pt) / a1
+            if fixt[last] == 0.0:
+                bt[last] -= motor_torque  # the stator's reaction, from this iterate's WOB
             if bit_cap > 0.0:
                 any_fix = True
                 if bit_stick:
@@ -351,13 +363,15 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                 else:
                     bt[last] += bit_cap * bit_sign
             if contact and fixa[last] == 0.0:
-                ba[last] += k_rock * (hole - md_ref_bit)
+                ba[last] += k_contact * (hole - md_ref_bit)
             if any_fix:
-                solve_blocks(ead, eao, etd, eto, k_rock if contact else 0.0, t11, t12, t22,
+                solve_blocks(ead, eao, etd, eto, k_contact if contact else 0.0, t11, t12, t22,
                              fixa, fixt, ba, bt, una, unt, x11, x12, x21, x22, y1, y2)
             else:
-                solve_factored(eao, ea_ipiv, ea_cp, last_contact_inv if contact
-                               else last_plain_inv, ba, una, dp)
+                last_inv = last_plain_inv
+                if contact:
+                    last_inv = 1.0 / (ead[last] + k_contact - eao[last - 1] * ea_cp[last - 1])
+                solve_factored(eao, ea_ipiv, ea_cp, last_inv, ba, una, dp)
                 solve_factored(eto, et_ipiv, et_cp, et_ipiv[last], bt, unt, dp)
             for i in range(n):
                 vna[i] = a1 * (una[i] - ua[i]) - a4 * va[i] - a5 * aa[i]
@@ -373,10 +387,12 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                 if stick[i] != 0:
                     rxa = row_times(ead, eao, una, i) - ra[i]
                     if i == last and contact:
-                        rxa += k_rock * una[i] - k_rock * (hole - md_ref_bit)
+                        rxa += k_contact * una[i] - k_contact * (hole - md_ref_bit)
                     rxt = 0.0
                     if r > 0.0:
                         rxt = row_times(etd, eto, unt, i) - rt[i]
+                        if i == last:
+                            rxt += motor_torque
                         if i == last and bit_cap > 0.0:
                             if not bit_stick:
                                 rxt -= bit_cap * bit_sign
@@ -450,6 +466,24 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                         bit_sign = -math.copysign(1.0, w_bit)
                         changed = True
             penetration = md_ref_bit + una[last] - hole
+            wob_it = k_contact * penetration if contact and penetration > 0.0 else 0.0
+            t_it = torque_on_bit(mu_b, wob_it, d_bit)
+            n_it = 0.0
+            if has_motor:
+                if t_it > stall_torque:
+                    t_it = stall_torque
+                n_it = motor_speed(motor_no_load_rad_s, t_it / torque_per_pa, stall_pa)
+                if abs(t_it - motor_torque) > 1e-9 * (1.0 + t_it):
+                    motor_torque = t_it
+                    changed = True
+            omega_it = vnt[last] + n_it
+            beta_it = 0.0
+            if wob_it > 0.0 and omega_it > threshold:
+                beta_it = cutting_rate(omega_it, t_it, a_bit, csf) / wob_it
+            if abs(beta_it - beta_cut) > 1e-9 * (beta_it + 1e-30):
+                beta_cut = beta_it
+                k_contact = k_rock / (1.0 + k_rock * dt * beta_cut)
+                changed = True
             if contact and penetration < 0.0:
                 contact = False
                 changed = True
