@@ -173,7 +173,11 @@ class Simulation:
         return self.outputs()
 
     def _refresh_geometry(self) -> None:
-        if np.max(np.abs(self.ua - self.u_geometry)) > GEOMETRY_REFRESH_M:
+        # the string moves axially as a whole to within its stretch: watching the top, the
+        # middle and the bit is enough to know when nodes have moved GEOMETRY_REFRESH_M
+        ua, ug, mid = self.ua, self.u_geometry, self.n // 2
+        if (abs(ua[0] - ug[0]) > GEOMETRY_REFRESH_M or abs(ua[-1] - ug[-1]) > GEOMETRY_REFRESH_M
+                or abs(ua[mid] - ug[mid]) > GEOMETRY_REFRESH_M):
             self._set_geometry(self.md_ref + self.ua)
             self.u_geometry = self.ua.copy()
 
