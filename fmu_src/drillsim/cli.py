@@ -1,4 +1,4 @@
-"""Command line: ``drillsim survey | run | examples | build-fmu``.
+"""Command line: drillsim survey, run, examples, build-fmu, cosim, step-test, sweep, study.
 
 Units: inputs and outputs that people read are oilfield units, named in every column
 (ft, in, lbf, ft·lbf, psi, ppg, gpm, rpm, ft/h, deg); the case files say so in their keys.
@@ -108,6 +108,52 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pairs(items: Sequence[str] | None, option: str, what: str) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items or ():
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip() or not value.strip():
+            raise DrillsimError(f"{option} {item!r}: expected {what}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _cmd_cosim(args: argparse.Namespace) -> int:
+    import time
+
+    from .cosim import connected_units, plot_results, run_system, write_results
+    from .ssp import read_ssp
+
+    system = read_ssp(args.system)
+    replace = _pairs(args.replace, "--replace", "NAME=FILE.fmu")
+    overrides = _pairs(args.set, "--set", "COMPONENT.VARIABLE=VALUE")
+    start = system.start_time
+    stop = args.stop_time if args.stop_time is not None else system.stop_time
+    if stop is None:
+        raise DrillsimError("the SSP has no default stop time: give --stop-time", args.system)
+    step = args.step if args.step is not None else system.step or 0.01
+    show = not args.quiet and sys.stderr.isatty() or args.progress
+    update, close = _progress_bar(stop - start, show and (stop - start) / step >= 1000)
+    began = time.perf_counter()
+    try:
+        result = run_system(args.system, stop_time=stop, step=step, replace=replace,
+                            overrides=overrides, progress=update, method=args.method)
+    finally:
+        close()
+    wall = time.perf_counter() - began
+    out = Path(args.output) if args.output else Path(Path(args.system).stem + ".csv")
+    write_results(result, out)
+    msg = (f"{args.system}: {stop - start:g} s simulated in {wall:.2f} s "
+           f"({len(result['time']) - 1} steps of {step:g} s, {args.method}), "
+           f"{len(result) - 1} variables; wrote {out}")
+    if args.plot:
+        plot_results(result, Path(args.plot), title=system.name,
+                     units=connected_units(args.system))
+        msg += f" and {args.plot}"
+    print(msg)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="drillsim", description=__doc__.splitlines()[0],
                                  epilog=EPILOG)
@@ -141,6 +187,36 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build-fmu", help="build the FMUs (same as python build_fmu.py)")
     p.add_argument("--out", default="build/fmu", help="output folder (default build/fmu)")
     p.set_defaults(func=_cmd_build_fmu)
+
+    p = sub.add_parser("cosim", help="run an SSP system of FMUs (Gauss-Seidel master)",
+                       description="Co-simulate an SSP file (e.g. rotary_step.ssp from "
+                       "drillsim.ssp.standard_systems) with the project's master: fixed "
+                       "communication step, Gauss-Seidel order (sources, plant, controllers) "
+                       "so a plant -> controller -> plant loop adds no step of delay. Writes "
+                       "a CSV with a time column and one column per connected variable, "
+                       "named COMPONENT.VARIABLE, in the FMUs' SI units (N, N.m, m, m/s, rad, "
+                       "rad/s, m3/s, Pa; tool face in deg).", epilog=EPILOG)
+    p.add_argument("system", help="SSP file (zip with SystemStructure.ssd and the FMUs)")
+    p.add_argument("--stop-time", type=float, help="end time [s] (default: the SSP's)")
+    p.add_argument("--step", type=float,
+                   help="communication step [s] (default: the SSP's, else 0.01)")
+    p.add_argument("--replace", action="append", metavar="NAME=FILE.fmu",
+                   help="run FILE.fmu (same port names) in place of component NAME; "
+                   "repeatable")
+    p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
+                   help="set a parameter (or hold an input) in SI units; repeatable")
+    p.add_argument("--method", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="jacobi: every input from the previous step, as fmpy and libcosim "
+                   "(one step of delay per connection)")
+    p.add_argument("-o", "--output", help="CSV file (default: SYSTEM.csv here)")
+    p.add_argument("--plot", help="also write a PNG of the connected variables")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    p.set_defaults(func=_cmd_cosim)
+
+    from .cli_analysis import register
+
+    register(sub)  # step-test, sweep, study
     return ap
 
 

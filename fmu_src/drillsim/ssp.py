@@ -1,0 +1,672 @@
+"""SSP files (System Structure and Parameterization 1.0): write, read, and the standard systems.
+
+An ``.ssp`` is a zip with ``SystemStructure.ssd`` (components, connectors, connections,
+parameter bindings, default experiment) and the FMUs under ``resources/``. The files written
+here run unchanged in three masters (INTERFACE.md §3):
+
+- ``drillsim cosim`` (:func:`drillsim.cosim.run_system`, Gauss–Seidel);
+- fmpy's ``simulate_ssp`` (Jacobi). It ignores the SSD's parameter bindings, so the same
+  values are also written as a parameter set ``resources/parameters.ssv`` (names
+  ``component.variable``): ``simulate_ssp(path, parameter_set=read_ssv(path,
+  resource=PARAMETER_SET))``. fmpy 0.3.32 cannot set String parameters from a parameter set;
+  :func:`drillsim.cosim.run_fmpy` works around that.
+- libcosim (``libcosimpy``, Jacobi), which needs ``startElement``/``endElement`` on every
+  connection, a type element on every connector, and reads the step size from the Open
+  Simulation Platform annotation of the default experiment; it applies the inline bindings.
+
+Only connected variables are declared as connectors (fmpy requires every declared input to be
+connected); String variables are never connectors (fmpy supports none), only parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import zipfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+from xml.etree import ElementTree as ET
+
+from .errors import DrillsimError
+
+__all__ = [
+    "PARAMETER_SET",
+    "Connection",
+    "System",
+    "read_ssp",
+    "standard_systems",
+    "tool_face_timing",
+    "write_ssp",
+]
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+SSD_NAME = "SystemStructure.ssd"
+#: The parameter set (names ``component.variable``) inside every SSP written here.
+PARAMETER_SET = "resources/parameters.ssv"
+OSP_ANNOTATION = "com.opensimulationplatform"
+FMU_MIME = "application/x-fmu-sharedlibrary"
+TYPES = ("Real", "Integer", "Boolean", "String")
+
+Value = float | int | bool | str
+
+
+class Connection(NamedTuple):
+    """``src_comp.src_var`` (an output) drives ``dst_comp.dst_var`` (an input)."""
+
+    src_comp: str
+    src_var: str
+    dst_comp: str
+    dst_var: str
+
+    def __str__(self) -> str:
+        return f"{self.src_comp}.{self.src_var} -> {self.dst_comp}.{self.dst_var}"
+
+
+@dataclass
+class System:
+    """What an SSP file says: the parts a master needs."""
+
+    name: str
+    #: component name → path of its FMU inside the SSP (e.g. ``resources/HoistPI.fmu``)
+    components: dict[str, str]
+    connections: list[Connection]
+    #: ``component.variable`` → value (float, int, bool or str, by the SSV type element)
+    parameters: dict[str, Value]
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step: float | None = None
+    description: str = ""
+    path: Path | None = None
+    #: ``component.variable`` → SSV type ("Real", "Integer", "Boolean", "String")
+    parameter_types: dict[str, str] = field(default_factory=dict)
+
+    def component_parameters(self, component: str) -> dict[str, Value]:
+        """Parameters of one component, keyed by variable name."""
+        prefix = component + "."
+        return {k[len(prefix):]: v for k, v in self.parameters.items() if k.startswith(prefix)}
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def split_name(qualified: str, what: str = "name") -> tuple[str, str]:
+    """``"comp.var"`` → ``("comp", "var")`` (split at the first dot; variables may hold dots)."""
+    comp, dot, var = str(qualified).partition(".")
+    if not dot or not comp or not var:
+        raise DrillsimError(f"{what} {qualified!r} must be COMPONENT.VARIABLE")
+    return comp, var
+
+
+def _model_variables(fmu: Path) -> dict[str, Any]:
+    """Variables of an FMU's modelDescription.xml by name (fmpy objects)."""
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(fmu), validate=False)
+    except Exception as exc:  # fmpy raises plain Exceptions for broken files
+        raise DrillsimError(f"cannot read modelDescription.xml: {exc}", str(fmu)) from None
+    return {v.name: v for v in md.modelVariables}
+
+
+def _format_value(value: Value, kind: str) -> str:
+    if kind == "Real":
+        x = float(value)
+        if math.isnan(x):
+            return "NaN"
+        if math.isinf(x):
+            return "INF" if x > 0 else "-INF"
+        return repr(x)
+    if kind == "Integer":
+        return str(int(value))
+    if kind == "Boolean":
+        if isinstance(value, str):
+            return "true" if value.strip().lower() in ("1", "true") else "false"
+        return "true" if value else "false"
+    return str(value)
+
+
+def parse_value(text: str, kind: str) -> Value:
+    """An SSV/FMI value string of a type → Python value."""
+    if kind == "Real":
+        t = text.strip()
+        low = t.lower()
+        if low in ("inf", "+inf"):
+            return math.inf
+        if low == "-inf":
+            return -math.inf
+        return float(t)
+    if kind in ("Integer", "Enumeration"):
+        return int(text.strip())
+    if kind == "Boolean":
+        low = text.strip().lower()
+        if low in ("true", "1"):
+            return True
+        if low in ("false", "0"):
+            return False
+        raise ValueError(f"not a Boolean: {text!r}")
+    return text
+
+
+def _value_type(value: Value) -> str:
+    if isinstance(value, bool):
+        return "Boolean"
+    if isinstance(value, int):
+        return "Integer"
+    if isinstance(value, float):
+        return "Real"
+    return "String"
+
+
+def _parameter_set(name: str, values: Mapping[str, tuple[str, Value]]) -> ET.Element:
+    ps = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": name})
+    params = ET.SubElement(ps, _q("ssv", "Parameters"))
+    for pname, (kind, value) in values.items():
+        p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
+        ET.SubElement(p, _q("ssv", kind), {"value": _format_value(value, kind)})
+    return ps
+
+
+def _xml_bytes(root: ET.Element) -> bytes:
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n"
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def write_ssp(
+    path: str | Path,
+    components: Mapping[str, str | Path],
+    connections: Iterable[Sequence[str]],
+    parameters: Mapping[str, Value] | None = None,
+    start_time: float = 0.0,
+    stop_time: float | None = None,
+    step: float | None = 0.01,
+    *,
+    resources: Mapping[str, str | Path | bytes] | None = None,
+    name: str | None = None,
+    description: str = "",
+    check: bool = True,
+) -> Path:
+    """Write an SSP: ``components`` (name → FMU file), ``connections`` ((src_comp, src_var,
+    dst_comp, dst_var), output → input), ``parameters`` (``"comp.var"`` → value), the default
+    experiment (``start_time``, ``stop_time``, communication ``step`` [s]).
+
+    ``resources`` (file name → path or bytes) adds files under ``resources/`` in the zip.
+    Types of connectors and parameters come from the FMUs' model descriptions. With ``check``
+    (default) an unknown component or variable, a connection that is not output → input, an
+    input driven twice or a parameter on an output is a DrillsimError naming it; ``check=False``
+    writes what it is given (for tests of other masters' error handling).
+
+    Each connection gets ``startElement``/``endElement``; parameters are written inline as
+    ParameterBindings (libcosim, drillsim) and as ``resources/parameters.ssv`` (fmpy).
+    The file is written atomically. Returns the path.
+    """
+    from .timeseries import atomic_write
+
+    out = Path(path)
+    conns = [Connection(*map(str, c)) for c in connections]
+    params = dict(parameters or {})
+    if not components:
+        raise DrillsimError("an SSP needs at least one component", str(out))
+    fmus = {str(n): Path(p) for n, p in components.items()}
+    for comp, fmu in fmus.items():
+        if "." in comp or not comp:
+            raise DrillsimError(f"component name {comp!r} must be non-empty and have no dots",
+                                str(out))
+        if not fmu.is_file():
+            raise DrillsimError(f"component {comp!r}: no such FMU file", str(fmu))
+    variables = {comp: _model_variables(fmu) for comp, fmu in fmus.items()}
+
+    def lookup(comp: str, var: str, where: str) -> Any | None:
+        if comp not in variables:
+            if check:
+                raise DrillsimError(f"{where}: unknown component {comp!r} (components: "
+                                    f"{', '.join(variables)})", str(out))
+            return None
+        v = variables[comp].get(var)
+        if v is None and check:
+            raise DrillsimError(f"{where}: component {comp!r} has no variable {var!r}", str(out))
+        return v
+
+    # connectors: only the connected variables, kind and type from the model description
+    connectors: dict[str, dict[str, tuple[str, str]]] = {c: {} for c in fmus}
+    driven: dict[tuple[str, str], Connection] = {}
+    for c in conns:
+        src = lookup(c.src_comp, c.src_var, f"connection {c}")
+        dst = lookup(c.dst_comp, c.dst_var, f"connection {c}")
+        if check:
+            if src.causality != "output":
+                raise DrillsimError(f"connection {c}: {c.src_comp}.{c.src_var} is "
+                                    f"{src.causality}, not an output", str(out))
+            if dst.causality != "input":
+                raise DrillsimError(f"connection {c}: {c.dst_comp}.{c.dst_var} is "
+                                    f"{dst.causality}, not an input", str(out))
+            if src.type == "String" or dst.type == "String":
+                raise DrillsimError(f"connection {c}: String variables cannot be connectors "
+                                    "(fmpy's SSP runner supports none); make it a parameter",
+                                    str(out))
+            key = (c.dst_comp, c.dst_var)
+            if key in driven:
+                raise DrillsimError(f"connection {c}: {c.dst_comp}.{c.dst_var} is already "
+                                    f"driven by {driven[key]}", str(out))
+            driven[key] = c
+        for comp, var, v, kind in ((c.src_comp, c.src_var, src, "output"),
+                                   (c.dst_comp, c.dst_var, dst, "input")):
+            if comp in connectors:
+                connectors[comp][var] = (v.causality if v is not None else kind,
+                                         v.type if v is not None else "Real")
+
+    typed: dict[str, dict[str, tuple[str, Value]]] = {c: {} for c in fmus}
+    for qualified, value in params.items():
+        comp, var = split_name(qualified, "parameter")
+        v = lookup(comp, var, f"parameter {qualified}")
+        if v is not None and check and v.causality not in ("parameter", "input") and not (
+                v.causality == "local" and v.initial in ("exact", "approx")):
+            raise DrillsimError(f"parameter {qualified}: {comp}.{var} is {v.causality}; only "
+                                "parameters and inputs take values", str(out))
+        kind = v.type if v is not None else _value_type(value)
+        if kind == "Enumeration":
+            kind = "Integer"
+        if check:
+            try:
+                parse_value(_format_value(value, kind), kind)
+            except (TypeError, ValueError):
+                raise DrillsimError(f"parameter {qualified} = {value!r} is not a {kind}",
+                                    str(out)) from None
+        if comp in typed:
+            typed[comp][var] = (kind, value)
+        elif not check:
+            typed.setdefault(comp, {})[var] = (kind, value)
+
+    # FMU files inside the zip: resources/<file name>, one copy per distinct file
+    sources: dict[str, str] = {}
+    by_file: dict[Path, str] = {}
+    used: set[str] = set()
+    for comp, fmu in fmus.items():
+        real = fmu.resolve()
+        if real in by_file:
+            sources[comp] = by_file[real]
+            continue
+        arc = f"resources/{fmu.name}"
+        if arc in used:
+            arc = f"resources/{comp}_{fmu.name}"
+        used.add(arc)
+        by_file[real] = arc
+        sources[comp] = arc
+    extra = dict(resources or {})
+    for fname in extra:
+        if f"resources/{fname}" in used or fname == Path(PARAMETER_SET).name:
+            raise DrillsimError(f"resource {fname!r} clashes with an FMU or the parameter set",
+                                str(out))
+
+    sys_name = name or out.stem
+    root = ET.Element(_q("ssd", "SystemStructureDescription"),
+                      {"version": "1.0", "name": sys_name, "generationTool": _tool()})
+    system = ET.SubElement(root, _q("ssd", "System"), {"name": sys_name})
+    if description:
+        system.set("description", description)
+    elements = ET.SubElement(system, _q("ssd", "Elements"))
+    for comp in fmus:
+        el = ET.SubElement(elements, _q("ssd", "Component"),
+                           {"name": comp, "source": sources[comp], "type": FMU_MIME})
+        if connectors[comp]:
+            cs = ET.SubElement(el, _q("ssd", "Connectors"))
+            for var, (kind, vtype) in connectors[comp].items():
+                cn = ET.SubElement(cs, _q("ssd", "Connector"), {"name": var, "kind": kind})
+                ET.SubElement(cn, _q("ssc", vtype if vtype in TYPES else "Real"))
+        if typed.get(comp):
+            bindings = ET.SubElement(el, _q("ssd", "ParameterBindings"))
+            binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
+            values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
+            values.append(_parameter_set(comp, typed[comp]))
+    if conns:
+        cs = ET.SubElement(system, _q("ssd", "Connections"))
+        for c in conns:
+            ET.SubElement(cs, _q("ssd", "Connection"),
+                          {"startElement": c.src_comp, "startConnector": c.src_var,
+                           "endElement": c.dst_comp, "endConnector": c.dst_var})
+    exp = {"startTime": repr(float(start_time))}
+    if stop_time is not None:
+        exp["stopTime"] = repr(float(stop_time))
+    experiment = ET.SubElement(root, _q("ssd", "DefaultExperiment"), exp)
+    if step is not None:
+        if not (step > 0 and math.isfinite(step)):
+            raise DrillsimError(f"step must be > 0, got {step!r}", str(out))
+        ann = ET.SubElement(ET.SubElement(experiment, _q("ssd", "Annotations")),
+                            _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
+        alg = ET.SubElement(ann, _q("osp", "Algorithm"))
+        ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(step))})
+
+    ssv = _parameter_set("parameters", {f"{comp}.{var}": kv for comp, vals in typed.items()
+                                        for var, kv in vals.items()})
+
+    def write(tmp: Path) -> None:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr(SSD_NAME, _xml_bytes(root))
+            zf.writestr(PARAMETER_SET, _xml_bytes(ssv))
+            for real, arc in by_file.items():
+                zf.write(real, arc)
+            for fname, content in extra.items():
+                if isinstance(content, bytes):
+                    zf.writestr(f"resources/{fname}", content)
+                else:
+                    zf.write(Path(content), f"resources/{fname}")
+
+    atomic_write(out, write)
+    return out
+
+
+def _tool() -> str:
+    from . import __version__
+
+    return f"drillsim {__version__}"
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _read_parameter_set(ps: ET.Element, prefix: str, source: str,
+                        into: dict[str, Value], types: dict[str, str]) -> None:
+    params = ps.find("ssv:Parameters", NS)
+    if params is None:
+        return
+    for p in params.findall("ssv:Parameter", NS):
+        pname = p.get("name")
+        if not pname:
+            raise DrillsimError("ssv:Parameter without a name", source)
+        for kind in (*TYPES, "Enumeration"):
+            el = p.find(f"ssv:{kind}", NS)
+            if el is None:
+                continue
+            text = el.get("value")
+            if text is None:
+                raise DrillsimError(f"parameter {pname!r} has no value", source)
+            try:
+                value = parse_value(text, kind)
+            except ValueError:
+                raise DrillsimError(f"parameter {pname!r}: {text!r} is not a {kind}",
+                                    source) from None
+            into[prefix + pname] = value
+            types[prefix + pname] = "Integer" if kind == "Enumeration" else kind
+            break
+        else:
+            raise DrillsimError(f"parameter {pname!r}: unsupported type (Real, Integer, "
+                                "Boolean, String only)", source)
+
+
+def read_ssp(path: str | Path) -> System:
+    """Read an SSP file's system: components, connections, parameters (inline bindings and
+    bindings to ``.ssv`` files in the zip), default experiment (start, stop, and the step from
+    the Open Simulation Platform annotation). Raises DrillsimError for a file that is not an
+    SSP, nested systems, or a connection to or from the system's own connectors."""
+    p = Path(path)
+    src = str(p)
+    try:
+        zf = zipfile.ZipFile(p)
+    except FileNotFoundError:
+        raise DrillsimError("no such SSP file", src) from None
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise DrillsimError(f"not an SSP (zip) file: {exc}", src) from None
+    with zf:
+        names = set(zf.namelist())
+        if SSD_NAME not in names:
+            raise DrillsimError(f"no {SSD_NAME} in the SSP", src)
+        try:
+            root = ET.fromstring(zf.read(SSD_NAME))
+        except ET.ParseError as exc:
+            raise DrillsimError(f"{SSD_NAME}: {exc}", src) from None
+
+        def read_zip_xml(member: str) -> ET.Element:
+            member = member.lstrip("./")
+            if member not in names:
+                raise DrillsimError(f"parameter binding source {member!r} is not in the SSP",
+                                    src)
+            try:
+                return ET.fromstring(zf.read(member))
+            except ET.ParseError as exc:
+                raise DrillsimError(f"{member}: {exc}", src) from None
+
+        if root.tag != _q("ssd", "SystemStructureDescription"):
+            raise DrillsimError(f"{SSD_NAME}: root element is not an SSP 1.0 "
+                                "ssd:SystemStructureDescription", src)
+        system = root.find("ssd:System", NS)
+        if system is None:
+            raise DrillsimError(f"{SSD_NAME}: no ssd:System", src)
+        sys_name = system.get("name") or root.get("name") or p.stem
+        components: dict[str, str] = {}
+        parameters: dict[str, Value] = {}
+        types: dict[str, str] = {}
+        elements = system.find("ssd:Elements", NS)
+        for el in list(elements) if elements is not None else []:
+            if el.tag == _q("ssd", "System"):
+                raise DrillsimError(f"{SSD_NAME}: nested systems are not supported "
+                                    f"({el.get('name')!r})", src)
+            if el.tag != _q("ssd", "Component"):
+                continue
+            cname, source = el.get("name"), el.get("source")
+            if not cname or not source:
+                raise DrillsimError(f"{SSD_NAME}: a component needs a name and a source", src)
+            if cname in components:
+                raise DrillsimError(f"{SSD_NAME}: component {cname!r} appears twice", src)
+            components[cname] = source
+            for b in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+                prefix = cname + "." + (b.get("prefix") or "")
+                if b.get("source"):
+                    ps = read_zip_xml(b.get("source", ""))
+                    _read_parameter_set(ps, prefix, src, parameters, types)
+                for ps in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
+                    _read_parameter_set(ps, prefix, src, parameters, types)
+        # system-level bindings name component.variable
+        for b in system.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            prefix = b.get("prefix") or ""
+            if b.get("source"):
+                _read_parameter_set(read_zip_xml(b.get("source", "")), prefix, src,
+                                    parameters, types)
+            for ps in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
+                _read_parameter_set(ps, prefix, src, parameters, types)
+        connections: list[Connection] = []
+        for c in system.findall("ssd:Connections/ssd:Connection", NS):
+            a = [c.get(k) for k in ("startElement", "startConnector", "endElement",
+                                    "endConnector")]
+            if not a[0] or not a[2]:
+                raise DrillsimError(f"{SSD_NAME}: connection {a[1]} -> {a[3]} has no "
+                                    "startElement/endElement (connections to the system's "
+                                    "own connectors are not supported)", src)
+            if not a[1] or not a[3]:
+                raise DrillsimError(f"{SSD_NAME}: a connection lacks startConnector or "
+                                    "endConnector", src)
+            connections.append(Connection(*a))  # type: ignore[arg-type]
+        start, stop, step = 0.0, None, None
+        exp = root.find("ssd:DefaultExperiment", NS)
+        if exp is not None:
+            try:
+                start = float(exp.get("startTime", "0"))
+                stop = float(exp.get("stopTime")) if exp.get("stopTime") else None
+                for ann in exp.findall("ssd:Annotations/ssc:Annotation", NS):
+                    if ann.get("type") != OSP_ANNOTATION:
+                        continue
+                    fs = ann.find("osp:Algorithm/osp:FixedStepAlgorithm", NS)
+                    if fs is not None and fs.get("baseStepSize"):
+                        step = float(fs.get("baseStepSize", ""))
+            except ValueError as exc:
+                raise DrillsimError(f"{SSD_NAME}: DefaultExperiment: {exc}", src) from None
+    return System(name=sys_name, components=components, connections=connections,
+                  parameters=parameters, start_time=start, stop_time=stop, step=step,
+                  description=system.get("description") or "", path=p,
+                  parameter_types=types)
+
+
+# --------------------------------------------------------------------------- standard systems
+
+#: FMU file of each standard component in the folder ``build_fmu.py`` writes.
+FMU_FILES = {name: f"{name}.fmu" for name in
+             ("DrillString", "HoistPI", "TopDrivePI", "ToolFaceController", "Schedule")}
+
+#: Rig loops: Schedule → HoistPI/TopDrivePI → DrillString, the plant feeding back (the
+#: top-drive speed set point comes from the Schedule or the ToolFaceController).
+RIG_CONNECTIONS = (
+    ("Schedule", "block_velocity_setpoint", "HoistPI", "block_velocity_setpoint"),
+    ("DrillString", "block_velocity", "HoistPI", "block_velocity"),
+    ("HoistPI", "hook_load", "DrillString", "hook_load"),
+    ("DrillString", "top_drive_speed", "TopDrivePI", "top_drive_speed"),
+    ("TopDrivePI", "top_drive_torque", "DrillString", "top_drive_torque"),
+    ("Schedule", "pump_flow", "DrillString", "pump_flow"),
+)
+#: Rotary drilling: the schedule sets the top-drive speed.
+ROTARY_CONNECTIONS = (
+    *RIG_CONNECTIONS,
+    ("Schedule", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
+)
+#: Tool-face loop: set point and MWD tool face → ToolFaceController → TopDrivePI.
+TOOL_FACE_CONNECTIONS = (
+    ("Schedule", "tool_face_setpoint", "ToolFaceController", "tool_face_setpoint"),
+    ("DrillString", "tool_face_mwd", "ToolFaceController", "tool_face_mwd"),
+    ("DrillString", "top_drive_angle", "ToolFaceController", "top_drive_angle"),
+    ("ToolFaceController", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
+)
+#: The slide: orient the tool face off bottom, no rotation from the schedule (oilfield units).
+SLIDE_SCHEDULE = {
+    "columns": ["time_s", "rop_ft_per_h", "top_drive_rpm", "flow_gpm", "tool_face_deg"],
+    "rows": [[0, 0, 0, 0, math.nan], [5, 0, 0, 0, 90], [150, 0, 0, 0, 270]],
+}
+SLIDE_END_S = 300.0
+
+
+def rig_parameters(case_name: str) -> dict[str, Value]:
+    """Case and PI parameters for a bundled case (or case path): the DrillString's ``case``
+    and the gains :func:`drillsim.tuning.tune_rig` computes for its model and static hook
+    load (the hoist's bias)."""
+    from .case import load_case
+    from .model import build_model
+    from .simulator import Simulation
+    from .tuning import tune_rig
+
+    model = build_model(load_case(case_name))
+    sim = Simulation(model)
+    tn = tune_rig(model, sim.static_hook_load_n)
+    return {
+        "DrillString.case": case_name,
+        "HoistPI.kp": tn.hoist_kp,
+        "HoistPI.ti": tn.hoist_ti_s,
+        "HoistPI.hook_load_bias": tn.hook_load_bias_n,
+        "HoistPI.max_hook_load": tn.max_hook_load_n,
+        "TopDrivePI.kp": tn.top_drive_kp,
+        "TopDrivePI.ti": tn.top_drive_ti_s,
+        "TopDrivePI.torque_limit": tn.torque_limit_nm,
+    }
+
+
+def tool_face_timing(case_name: str) -> tuple[float, float]:
+    """Dead time and time constant [s] for the tool-face controller of a case: the case's
+    ``controllers.tool_face_dead_time_s``/``tool_face_time_constant_s`` when given, else
+    the values the project's step test measures (:func:`drillsim.analysis.step_test`,
+    positional top-drive move, the thesis's method)."""
+    from .case import load_case
+
+    case = load_case(case_name)
+    ctl = case.values["controllers"]
+    td, tau = ctl["tool_face_dead_time_s"], ctl["tool_face_time_constant_s"]
+    if td is None or tau is None:
+        from .analysis import step_test
+
+        result = step_test(case, method="position", fit=False)
+        td = result.dead_time_s if td is None else td
+        tau = result.time_constant_s if tau is None else tau
+    return float(td), float(tau)
+
+
+def standard_systems(fmu_dir: str | Path, out_dir: str | Path, step: float = 0.01
+                     ) -> list[Path]:
+    """Write the standard closed loops as SSP files into ``out_dir`` from the FMUs in
+    ``fmu_dir`` (``build_fmu.py``'s output); returns their paths:
+
+    - ``rotary_step.ssp``: Schedule → TopDrivePI/HoistPI → DrillString on the bundled case
+      ``string1_step`` (string #1 off bottom, top drive 0 → 60 rpm at 10 s), 40 s;
+    - ``drill_ahead.ssp``: the same loops on ``operating_parameters`` (the thesis 60 s
+      operating-parameter schedule, Table 4.5), 60 s;
+    - ``slide_toolface.ssp``: adds the ToolFaceController between the MWD tool face and
+      the TopDrivePI on ``well_lateral`` (string #1 off bottom in the lateral well) with the
+      schedule ``resources/slide_toolface_schedule.csv`` carried in the SSP (tool face
+      90° at 5 s, 270° at 150 s; no rotation, no flow), 300 s.
+
+    The Schedule's ``table`` is the bundled case name where the case's own schedule is the
+    one to run (every master finds it), else a file in the SSP (``drillsim cosim`` hands
+    the FMU the extracted path; other masters need the working directory at the extracted
+    SSP, as :func:`drillsim.cosim.run_fmpy` arranges). Gains: :func:`rig_parameters`;
+    tool-face dead time and time constant: :func:`tool_face_timing`.
+    """
+    from .case import load_case
+    from .schedule import Schedule
+
+    fmus = Path(fmu_dir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    missing = [f for f in FMU_FILES.values() if not (fmus / f).is_file()]
+    if missing:
+        raise DrillsimError(f"missing FMU(s) {', '.join(missing)} (build them with "
+                            "python build_fmu.py or drillsim build-fmu)", str(fmus))
+    rig = {n: fmus / FMU_FILES[n] for n in ("Schedule", "HoistPI", "TopDrivePI",
+                                            "DrillString")}
+    written = []
+    for name, case_name, what in (
+            ("rotary_step", "string1_step", "top drive 0 -> 60 rpm off bottom, string #1"),
+            ("drill_ahead", "operating_parameters",
+             "thesis operating-parameter schedule (Table 4.5), string #1")):
+        end = load_case(case_name).value("solver", "end_time_s")
+        params = {**rig_parameters(case_name), "Schedule.table": case_name}
+        written.append(write_ssp(out / f"{name}.ssp", rig, ROTARY_CONNECTIONS, params,
+                                 stop_time=end, step=step, name=name,
+                                 description=f"{what}; case {case_name}"))
+
+    case_name = "well_lateral"
+    case = load_case(case_name)
+    dead_time, time_constant = tool_face_timing(case_name)
+    schedule = Schedule(SLIDE_SCHEDULE["columns"], SLIDE_SCHEDULE["rows"],
+                        source="slide_toolface")
+    csv_name = "slide_toolface_schedule.csv"
+    with tempfile.TemporaryDirectory() as tmp:
+        csv_path = Path(tmp) / csv_name
+        schedule.to_csv(csv_path)
+        params = {
+            **rig_parameters(case_name),
+            "Schedule.table": f"resources/{csv_name}",
+            "ToolFaceController.dead_time": dead_time,
+            "ToolFaceController.time_constant": time_constant,
+            "ToolFaceController.mwd_latency": case.values["mwd"]["latency_s"],
+        }
+        written.append(write_ssp(
+            out / "slide_toolface.ssp",
+            {**rig, "ToolFaceController": fmus / FMU_FILES["ToolFaceController"]},
+            [*RIG_CONNECTIONS, *TOOL_FACE_CONNECTIONS], params,
+            stop_time=SLIDE_END_S, step=step, name="slide_toolface",
+            resources={csv_name: csv_path},
+            description=f"tool-face orientation off bottom, case {case_name}"))
+    return written
+
+
+if __name__ == "__main__":  # python -m drillsim.ssp [FMU_DIR [OUT_DIR]]
+    import sys
+
+    args = sys.argv[1:]
+    try:
+        for written in standard_systems(args[0] if args else "build/fmu",
+                                        args[1] if len(args) > 1 else "build/ssp"):
+            print(f"wrote {written}")
+    except DrillsimError as exc:
+        print(f"drillsim.ssp: error: {exc}", file=sys.stderr)
+        sys.exit(2)
