@@ -390,14 +390,20 @@ res["runner"] = {"time": np.array([r["time_s"] for r in rows]),
                  "hook_input_lbf": np.array([r["hook_input_lbf"] for r in rows])}
 drill = run_system(os.path.join(ssp_dir, "drill_ahead.ssp"))
 slide_ssp = os.path.join(ssp_dir, "slide_toolface.ssp")
-slide = run_system(slide_ssp, stop_time=12.0)
-res["slide_jacobi"] = run_system(slide_ssp, stop_time=8.0, method="jacobi")
-res["slide_libcosim"] = run_libcosim(slide_ssp, stop_time=8.0)
+slide = run_system(slide_ssp, record=["DrillString.tool_face", "DrillString.wob",
+                                      "DrillString.surface_torque"])
+res["slide_jacobi"] = run_system(slide_ssp, stop_time=20.0, method="jacobi")
+res["slide_libcosim"] = run_libcosim(slide_ssp, stop_time=20.0)
+rows = ClosedLoop(load_case("slide_lateral")).run(float(slide["time"][-1])).rows
+res["slide_runner"] = {k: np.array([r[k] for r in rows]) for k in (
+    "time_s", "tool_face_deg", "wob_lbf", "surface_torque_ftlbf")}
 res["drill"] = {k: drill[k] for k in ("time", "DrillString.top_drive_speed",
                                       "DrillString.block_velocity")}
 res["slide"] = {k: slide[k] for k in ("time", "ToolFaceController.top_drive_speed_setpoint",
                                       "DrillString.top_drive_angle",
-                                      "ToolFaceController.tool_face_setpoint")}
+                                      "ToolFaceController.tool_face_setpoint",
+                                      "DrillString.tool_face", "DrillString.wob",
+                                      "DrillString.surface_torque")}
 np.savez(out, **{f"{m}|{k}": v for m, d in res.items() for k, v in d.items()})
 
 """
@@ -441,9 +447,8 @@ def test_standard_systems_content(real_systems):
     assert "ToolFaceController" in slide.components
     assert Connection("ToolFaceController", "top_drive_speed_setpoint", "TopDrivePI",
                       "top_drive_speed_setpoint") in slide.connections
-    table = slide.parameters["Schedule.table"]
-    with zipfile.ZipFile(real_systems / "slide_toolface.ssp") as zf:
-        assert "tool_face_deg" in zf.read(table).decode()
+    assert slide.parameters["Schedule.table"] == "slide_lateral"  # a bundled case
+    assert "tool_face_deg" in load_case("slide_lateral").value("schedule", "columns")
     assert slide.parameters["ToolFaceController.dead_time"] > 0
     assert slide.parameters["ToolFaceController.time_constant"] > 0
 
@@ -504,7 +509,7 @@ def test_rotary_step_in_fmpy_and_libcosim(real_results):
 
 
 def test_drill_ahead_and_slide_systems_run(real_results):
-    from drillsim.units import RPM
+    from drillsim.units import LBF, RPM
 
     drill = real_results["drill"]
     assert drill["time"][-1] == pytest.approx(60.0)
@@ -513,14 +518,39 @@ def test_drill_ahead_and_slide_systems_run(real_results):
     assert rpm[np.searchsorted(t, 9.9)] == pytest.approx(50.0, abs=3.0)  # schedule: 50 rpm
     assert rpm[-1] == pytest.approx(60.0, abs=3.0)
     slide = real_results["slide"]
+    t = slide["time"]
     sp = slide["ToolFaceController.top_drive_speed_setpoint"]
-    # the tool-face controller makes its first move when the set point appears at 5 s
-    assert np.all(sp[slide["time"] < 5.0 - 1e-9] == 0.0)
-    assert np.max(sp) > 0.0
-    assert np.degrees(slide["DrillString.top_drive_angle"][-1]) > 10.0
-    # the schedule CSV the SSP carries is found by libcosim too (working directory at the
-    # extracted SSP), with the same result as the Jacobi order here
+    # no top-drive move before the tool-face set point appears at 60 s
+    assert np.all(sp[t < 60.0 - 1e-9] == 0.0)
+    assert np.max(np.abs(sp)) > 0.0
+    # sliding on bottom with WOB, the controller orients to 90 deg and holds it (±15 deg)
+    wob_lbf = slide["DrillString.wob"] / LBF
+    assert np.all(wob_lbf[t > 60.0] > 500.0)
+    error = (slide["DrillString.tool_face"] - 90.0 + 180.0) % 360.0 - 180.0
+    held = t > t[-1] - 200.0
+    assert np.all(np.abs(error[held]) < 15.0), np.abs(error[held]).max()
+    # Jacobi in drillsim's master and libcosim (also Jacobi) run the same file alike
     ja, lc = real_results["slide_jacobi"], real_results["slide_libcosim"]
-    key = "DrillString.top_drive_angle"
-    assert ja[key][-1] > 0.1
+    key = "DrillString.hook_load"
+    assert np.ptp(ja[key]) > 1.0
     np.testing.assert_allclose(lc[key], ja[key][1:], atol=1e-9)
+
+
+def test_fmu_loop_agrees_with_the_standalone_runner_while_sliding(real_results):
+    """WOB, surface torque and tool face through the five FMUs (10 ms communication step)
+    against ``drillsim run`` of the same case: within 2 % RMS of the range."""
+    from drillsim.units import FTLBF, LBF
+
+    fmu, run = real_results["slide"], real_results["slide_runner"]
+    t = run["time_s"]
+    pairs = {
+        "wob": (fmu["DrillString.wob"] / LBF, run["wob_lbf"]),
+        "surface_torque": (fmu["DrillString.surface_torque"] / FTLBF,
+                           run["surface_torque_ftlbf"]),
+        "tool_face": (np.degrees(np.unwrap(np.radians(fmu["DrillString.tool_face"]))),
+                      np.degrees(np.unwrap(np.radians(run["tool_face_deg"])))),
+    }
+    for name, (a, b) in pairs.items():
+        a_on_t = np.interp(t, fmu["time"], a)
+        rel = np.sqrt(np.mean((a_on_t - b) ** 2)) / np.ptp(b)
+        assert rel < 0.02, (name, rel)

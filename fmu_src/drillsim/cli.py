@@ -137,7 +137,8 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
     began = time.perf_counter()
     try:
         result = run_system(args.system, stop_time=stop, step=step, replace=replace,
-                            overrides=overrides, progress=update, method=args.method)
+                            overrides=overrides, progress=update, method=args.method,
+                            record=args.record or ())
     finally:
         close()
     wall = time.perf_counter() - began
@@ -208,6 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                    help="jacobi: every input from the previous step, as fmpy and libcosim "
                    "(one step of delay per connection)")
+    p.add_argument("--record", action="append", metavar="COMP.VAR",
+                   help="also record this unconnected output (e.g. DrillString.wob); "
+                   "repeatable")
     p.add_argument("-o", "--output", help="CSV file (default: SYSTEM.csv here)")
     p.add_argument("--plot", help="also write a PNG of the connected variables")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

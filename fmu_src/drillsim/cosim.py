@@ -448,6 +448,7 @@ def run_system(
     start_time: float | None = None,
     method: str = "gauss-seidel",
     break_at: Sequence[str] = (),
+    record: Sequence[str] = (),
 ) -> dict[str, np.ndarray]:
     """Run an SSP system; returns ``{"time": t, "comp.var": values, ...}`` (SI, see module).
 
@@ -459,6 +460,8 @@ def run_system(
     are parsed as the variable's type. ``progress(fraction)`` is called now and then.
     ``method``: "gauss-seidel" (default) or "jacobi" (what fmpy and libcosim do).
     ``break_at``: components to break cycles at (default: the one with the most outputs).
+    ``record``: more ``"comp.var"`` outputs to record besides the connected ones (e.g.
+    ``"DrillString.wob"``).
     """
     if method not in METHODS:
         raise DrillsimError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -521,8 +524,15 @@ def run_system(
                                     f"connection {c}", src)
         check_connections(system.connections, variables, given=values, source=src)
         order = execution_order(list(system.components), system.connections, break_at)
+        extra = []
+        for qualified in record:
+            comp, var = split_name(qualified, "record")
+            v = variables.get(comp, {}).get(var)
+            if v is None or v.causality != "output":
+                raise DrillsimError(f"record {qualified}: no such output", src)
+            extra.append((comp, var))
         return _simulate(system, order, fmus, mds, variables, values, tmp, t0, t_end, h,
-                         method, progress)
+                         method, progress, extra)
 
 
 def _parameter_values(system: System, variables: Mapping[str, Mapping[str, Variable]],
@@ -572,8 +582,8 @@ def _parameter_values(system: System, variables: Mapping[str, Mapping[str, Varia
 def _simulate(system: System, order: list[str], fmus: Mapping[str, Path],
               mds: Mapping[str, Any], variables: Mapping[str, Mapping[str, Variable]],
               values: Mapping[str, tuple[Variable, Any]], tmp: Path, t0: float, t_end: float,
-              h: float, method: str, progress: Callable[[float], None] | None
-              ) -> dict[str, np.ndarray]:
+              h: float, method: str, progress: Callable[[float], None] | None,
+              extra: Sequence[tuple[str, str]] = ()) -> dict[str, np.ndarray]:
     src = str(system.path)
     slaves = {comp: _Slave(comp, fmus[comp], mds[comp], dict(variables[comp]),
                            tmp / f"fmu_{i}") for i, comp in enumerate(order)}
@@ -585,6 +595,11 @@ def _simulate(system: System, order: list[str], fmus: Mapping[str, Path],
             out_slot[key] = len(out_slot)
             v = variables[c.src_comp][c.src_var]
             slaves[c.src_comp].outputs.add(v.type, v.vr, out_slot[key])
+    for key in extra:
+        if key not in out_slot:
+            out_slot[key] = len(out_slot)
+            v = variables[key[0]][key[1]]
+            slaves[key[0]].outputs.add(v.type, v.vr, out_slot[key])
     for i, c in enumerate(system.connections):
         v = variables[c.dst_comp][c.dst_var]
         s = slaves[c.dst_comp]

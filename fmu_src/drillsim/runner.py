@@ -8,7 +8,6 @@ steps of ``solver.dt_s``). The FMU closed loop does the same at its communicatio
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -93,7 +92,7 @@ class ClosedLoop:
             t = k * h
             sp = self.schedule.at(t)
             speed_sp = sp["top_drive_speed_setpoint"]
-            if self.tool_face is not None and math.isfinite(sp["tool_face_setpoint"]):
+            if self.tool_face is not None:  # a NaN set point: no control, output 0
                 speed_sp += self.tool_face.step(sp["tool_face_setpoint"], mwd_deg,
                                                 out["top_drive_angle"], h,
                                                 new_sample=self.telemetry.new_sample)

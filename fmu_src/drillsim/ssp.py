@@ -21,7 +21,6 @@ connected); String variables are never connectors (fmpy supports none), only par
 from __future__ import annotations
 
 import math
-import tempfile
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -539,12 +538,10 @@ TOOL_FACE_CONNECTIONS = (
     ("DrillString", "top_drive_angle", "ToolFaceController", "top_drive_angle"),
     ("ToolFaceController", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
 )
-#: The slide: orient the tool face off bottom, no rotation from the schedule (oilfield units).
-SLIDE_SCHEDULE = {
-    "columns": ["time_s", "rop_ft_per_h", "top_drive_rpm", "flow_gpm", "tool_face_deg"],
-    "rows": [[0, 0, 0, 0, math.nan], [5, 0, 0, 0, 90], [150, 0, 0, 0, 270]],
-}
-SLIDE_END_S = 300.0
+#: The slide: the bundled case ``slide_lateral`` (sliding on bottom at 60 ft/h with the motor,
+#: tool face to 90 deg from 60 s); its schedule, gains and tool-face timing come from the case.
+SLIDE_CASE = "slide_lateral"
+SLIDE_END_S = 900.0
 
 
 def rig_parameters(case_name: str) -> dict[str, Value]:
@@ -611,7 +608,6 @@ def standard_systems(fmu_dir: str | Path, out_dir: str | Path, step: float = 0.0
     tool-face dead time and time constant: :func:`tool_face_timing`.
     """
     from .case import load_case
-    from .schedule import Schedule
 
     fmus = Path(fmu_dir)
     out = Path(out_dir)
@@ -633,29 +629,24 @@ def standard_systems(fmu_dir: str | Path, out_dir: str | Path, step: float = 0.0
                                  stop_time=end, step=step, name=name,
                                  description=f"{what}; case {case_name}"))
 
-    case_name = "well_lateral"
+    case_name = SLIDE_CASE
     case = load_case(case_name)
     dead_time, time_constant = tool_face_timing(case_name)
-    schedule = Schedule(SLIDE_SCHEDULE["columns"], SLIDE_SCHEDULE["rows"],
-                        source="slide_toolface")
-    csv_name = "slide_toolface_schedule.csv"
-    with tempfile.TemporaryDirectory() as tmp:
-        csv_path = Path(tmp) / csv_name
-        schedule.to_csv(csv_path)
-        params = {
-            **rig_parameters(case_name),
-            "Schedule.table": f"resources/{csv_name}",
-            "ToolFaceController.dead_time": dead_time,
-            "ToolFaceController.time_constant": time_constant,
-            "ToolFaceController.mwd_latency": case.values["mwd"]["latency_s"],
-        }
-        written.append(write_ssp(
-            out / "slide_toolface.ssp",
-            {**rig, "ToolFaceController": fmus / FMU_FILES["ToolFaceController"]},
-            [*RIG_CONNECTIONS, *TOOL_FACE_CONNECTIONS], params,
-            stop_time=SLIDE_END_S, step=step, name="slide_toolface",
-            resources={csv_name: csv_path},
-            description=f"tool-face orientation off bottom, case {case_name}"))
+    params = {
+        **rig_parameters(case_name),
+        "Schedule.table": case_name,
+        "ToolFaceController.dead_time": dead_time,
+        "ToolFaceController.time_constant": time_constant,
+        "ToolFaceController.mwd_latency": case.values["mwd"]["latency_s"],
+        "DrillString.mwd_update_period": case.values["mwd"]["update_period_s"],
+        "DrillString.mwd_latency": case.values["mwd"]["latency_s"],
+    }
+    written.append(write_ssp(
+        out / "slide_toolface.ssp",
+        {**rig, "ToolFaceController": fmus / FMU_FILES["ToolFaceController"]},
+        [*RIG_CONNECTIONS, *TOOL_FACE_CONNECTIONS], params,
+        stop_time=SLIDE_END_S, step=step, name="slide_toolface",
+        description=f"slide on bottom, tool face oriented to 90 deg and held, case {case_name}"))
     return written
 
 
