@@ -1,6 +1,6 @@
 """The benchmark suite: one command, one table, results as JSON for comparison between commits.
 
-    python bench/run.py [--quick] [--dt 0.001] [--skip-fmu] [--skip-sweep]
+    python bench/run.py [--quick] [--dt 0.001] [--skip-fmu] [--skip-sweep] [--workers N]
 
 Rows: (a) Appalachia 8,250 ft step test (30 s), (b) the same at 5,000 / 12,000 / 20,000 ft
 (cost versus node count), (c) the ``slide_toolface`` closed loop through FMUs at a 10 ms
@@ -47,11 +47,47 @@ def sweep_row(workers: int | None) -> dict[str, float]:
             "simulated_s": simulated, "wall_s": wall, "real_time_factor": simulated / wall}
 
 
+def fmu_loop_rows(sim_s: float, dts: tuple[float, ...]) -> list[dict[str, float]]:
+    """(c) slide_toolface through the five FMUs (10 ms communication step) next to the
+    standalone runner on the same case, for each internal step in ``dts``."""
+    import tempfile
+
+    sys.path.insert(0, str(HERE.parent))
+    import build_fmu  # type: ignore[import-not-found]
+    from drillsim.case import load_case
+    from drillsim.cosim import run_system
+    from drillsim.runner import ClosedLoop
+    from drillsim.ssp import standard_systems
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        fmu_dir, ssp_dir = Path(tmp) / "fmu", Path(tmp) / "ssp"
+        build_fmu.build_all(fmu_dir)
+        ssp = [p for p in standard_systems(fmu_dir, ssp_dir) if p.name == "slide_toolface.ssp"][0]
+        run_system(ssp, stop_time=0.05)  # compile outside the clock
+        for dt in dts:
+            start = time.perf_counter()
+            run_system(ssp, stop_time=sim_s, overrides={"DrillString.internal_step": dt})
+            wall = time.perf_counter() - start
+            rows.append({"case": f"slide_toolface FMUs dt {dt:g}", "nodes": 168.0, "dt_s": dt,
+                         "simulated_s": sim_s, "wall_s": wall,
+                         "real_time_factor": sim_s / wall})
+            case = load_case("slide_lateral").with_overrides({"solver.dt_s": dt})
+            start = time.perf_counter()
+            ClosedLoop(case).run(sim_s)
+            wall = time.perf_counter() - start
+            rows.append({"case": f"slide_lateral standalone dt {dt:g}", "nodes": 168.0,
+                         "dt_s": dt, "simulated_s": sim_s, "wall_s": wall,
+                         "real_time_factor": sim_s / wall})
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--dt", type=float, default=0.001, help="Newmark step [s]")
     ap.add_argument("--quick", action="store_true", help="one repetition, no 20,000 ft row")
     ap.add_argument("--skip-sweep", action="store_true")
+    ap.add_argument("--skip-fmu", action="store_true")
     ap.add_argument("--workers", type=int, default=None, help="sweep processes")
     args = ap.parse_args()
     repeat = 1 if args.quick else 3
@@ -61,6 +97,8 @@ def main() -> None:
         best = max((measure(depth, args.dt) for _ in range(repeat)),
                    key=lambda r: r["real_time_factor"])
         rows.append({"case": f"appalachia step {depth:.0f} ft", **best})
+    if not args.skip_fmu:
+        rows.extend(fmu_loop_rows(60.0 if args.quick else 300.0, (0.001, 0.005)))
     if not args.skip_sweep:
         rows.append(sweep_row(args.workers))
     print(f"{'case':<30}{'nodes':>6}{'dt s':>8}{'sim s':>8}{'wall s':>8}{'RTF':>8}"
