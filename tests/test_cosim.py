@@ -394,6 +394,11 @@ slide = run_system(slide_ssp, record=["DrillString.tool_face", "DrillString.wob"
                                       "DrillString.surface_torque"])
 res["slide_jacobi"] = run_system(slide_ssp, stop_time=20.0, method="jacobi")
 res["slide_libcosim"] = run_libcosim(slide_ssp, stop_time=20.0)
+res["slide_fmpy"] = run_fmpy(slide_ssp, stop_time=20.0)
+drill_ssp = os.path.join(ssp_dir, "drill_ahead.ssp")
+res["drill_jacobi"] = run_system(drill_ssp, stop_time=12.0, method="jacobi")
+res["drill_fmpy"] = run_fmpy(drill_ssp, stop_time=12.0)
+res["drill_libcosim"] = run_libcosim(drill_ssp, stop_time=12.0)
 rows = ClosedLoop(load_case("slide_lateral")).run(float(slide["time"][-1])).rows
 res["slide_runner"] = {k: np.array([r[k] for r in rows]) for k in (
     "time_s", "tool_face_deg", "wob_lbf", "surface_torque_ftlbf")}
@@ -554,3 +559,21 @@ def test_fmu_loop_agrees_with_the_standalone_runner_while_sliding(real_results):
         a_on_t = np.interp(t, fmu["time"], a)
         rel = np.sqrt(np.mean((a_on_t - b) ** 2)) / np.ptp(b)
         assert rel < 0.02, (name, rel)
+
+
+def test_every_standard_system_runs_unchanged_in_fmpy_and_libcosim(real_results):
+    """fmpy's simulate_ssp (parameter set from the SSP, nothing patched) and libcosim run the
+    drill-ahead and slide systems as drillsim's master does in Jacobi order."""
+    for name in ("slide", "drill"):
+        ja = real_results[f"{name}_jacobi"]
+        for master in ("fmpy", "libcosim"):
+            other = real_results[f"{name}_{master}"]
+            for key in ("DrillString.top_drive_speed", "DrillString.block_velocity"):
+                # their rows start after the first step; fmpy starts every connector at 0
+                # (hook load 0 over the first step: the block drops and the hoist PI takes
+                # ~10 s to settle), so fmpy is compared after that transient
+                t = other["time"]
+                late = t > (10.0 if master == "fmpy" else 0.0)
+                ref = np.interp(t[late], ja["time"], ja[key])
+                scale = max(np.ptp(ja[key]), 1e-6)
+                assert np.max(np.abs(other[key][late] - ref)) / scale < 0.02, (name, master, key)

@@ -784,8 +784,9 @@ def run_fmpy(ssp_path: str | Path, stop_time: float | None = None,
     parameter set ``resources/parameters.ssv``; keys as :func:`run_system` (``"time"`` and
     every connector), rows after each step (t_0 + h, ..., stop time).
 
-    fmpy 0.3.32 cannot set String parameters from a parameter set (``set_value`` raises
-    "Unsupported type"); it is patched for the duration of the call to use fmi2SetString.
+    Nothing is patched: the SSP's parameter set holds no String values (fmpy 0.3.32 cannot
+    set them); the components with String parameters carry them as their FMU's defaults
+    (:func:`drillsim.ssp.fmu_with_defaults`).
     fmpy labels each row with the time at the start of the step whose outputs it holds;
     the times returned here are those of the outputs (fmpy's time + step).
     """
@@ -799,28 +800,12 @@ def run_fmpy(ssp_path: str | Path, stop_time: float | None = None,
     system = read_ssp(path)
     t_end, h = _experiment(system, stop_time, step)
     parameter_set = read_ssv(str(path), resource=PARAMETER_SET)
-    original = fsim.set_value
-
-    def set_value(component: Any, name: str, value: Any) -> None:
-        variable = component.variables[name]
-        if variable.type == "String":
-            component.fmu.setString([variable.valueReference], [str(value)])
-        elif variable.type == "Boolean" and isinstance(value, str):
-            component.fmu.setBoolean([variable.valueReference],
-                                     [value.strip().lower() in ("true", "1")])
-        else:
-            original(component, name, value)
-
-    fsim.set_value = set_value
-    try:
-        with _in_extracted(path), _quiet_fmus():
-            # fmpy loops ``while time < stop_time`` adding h: stop half a step early so
-            # rounding in the sum does not add a step
-            res = fsim.simulate_ssp(str(path), start_time=system.start_time,
-                                    stop_time=t_end - 0.5 * h, step_size=h,
-                                    parameter_set=parameter_set)
-    finally:
-        fsim.set_value = original
+    with _in_extracted(path), _quiet_fmus():
+        # fmpy loops ``while time < stop_time`` adding h: stop half a step early so
+        # rounding in the sum does not add a step
+        res = fsim.simulate_ssp(str(path), start_time=system.start_time,
+                                stop_time=t_end - 0.5 * h, step_size=h,
+                                parameter_set=parameter_set)
     out: dict[str, np.ndarray] = {"time": res["time"] + h}
     for n in res.dtype.names:
         if n != "time":

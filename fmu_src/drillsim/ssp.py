@@ -187,6 +187,30 @@ def _xml_bytes(root: ET.Element) -> bytes:
 # --------------------------------------------------------------------------- writing
 
 
+def fmu_with_defaults(fmu: Path, defaults: Mapping[str, Any]) -> bytes:
+    """A copy of an FMU whose ``resources/drillsim_fmu_defaults.json`` also holds ``defaults``
+    for its model (drillsim's FMUs read it at instantiation; other FMUs ignore the file)."""
+    import io
+    import json
+
+    with zipfile.ZipFile(fmu) as src:
+        md = ET.fromstring(src.read("modelDescription.xml"))
+        model = md.get("modelName", "")
+        name = "resources/drillsim_fmu_defaults.json"
+        try:
+            data = json.loads(src.read(name).decode("utf-8"))
+        except (KeyError, ValueError):
+            data = {}
+        data.setdefault(model, {}).update(defaults)
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as dst:
+            for item in src.infolist():
+                if item.filename != name:
+                    dst.writestr(item, src.read(item.filename))
+            dst.writestr(name, json.dumps(data, indent=1))
+    return buf.getvalue()
+
+
 def write_ssp(
     path: str | Path,
     components: Mapping[str, str | Path],
@@ -292,12 +316,23 @@ def write_ssp(
         elif not check:
             typed.setdefault(comp, {})[var] = (kind, value)
 
-    # FMU files inside the zip: resources/<file name>, one copy per distinct file
+    # FMU files inside the zip: resources/<file name>, one copy per distinct file; a component
+    # with String parameters gets its own copy carrying them as its defaults (fmpy cannot set
+    # String parameters, so they are not in the parameter set)
+    string_defaults = {comp: {var: value for var, (kind, value) in vals.items()
+                              if kind == "String"} for comp, vals in typed.items()}
     sources: dict[str, str] = {}
     by_file: dict[Path, str] = {}
+    own_copy: dict[str, tuple[Path, str]] = {}
     used: set[str] = set()
     for comp, fmu in fmus.items():
         real = fmu.resolve()
+        if string_defaults.get(comp):
+            arc = f"resources/{comp}_{fmu.name}"
+            used.add(arc)
+            own_copy[comp] = (real, arc)
+            sources[comp] = arc
+            continue
         if real in by_file:
             sources[comp] = by_file[real]
             continue
@@ -352,7 +387,7 @@ def write_ssp(
         ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(step))})
 
     ssv = _parameter_set("parameters", {f"{comp}.{var}": kv for comp, vals in typed.items()
-                                        for var, kv in vals.items()})
+                                        for var, kv in vals.items() if kv[0] != "String"})
 
     def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -360,6 +395,8 @@ def write_ssp(
             zf.writestr(PARAMETER_SET, _xml_bytes(ssv))
             for real, arc in by_file.items():
                 zf.write(real, arc)
+            for comp, (real, arc) in own_copy.items():
+                zf.writestr(arc, fmu_with_defaults(real, string_defaults[comp]))
             for fname, content in extra.items():
                 if isinstance(content, bytes):
                     zf.writestr(f"resources/{fname}", content)
