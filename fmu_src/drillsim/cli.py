@@ -103,8 +103,14 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
     sys.path.insert(0, str(root))
     import build_fmu  # type: ignore[import-not-found]
 
-    for path in build_fmu.build_all(Path(args.out)):
+    out = Path(args.out)
+    for path in build_fmu.build_all(out):
         print(f"built {path}")
+    if not args.no_systems:
+        from .ssp import standard_systems
+
+        for path in standard_systems(out, out / "systems"):
+            print(f"wrote {path}")
     return 0
 
 
@@ -185,8 +191,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("examples", help="list the bundled cases, wells and strings")
     p.set_defaults(func=_cmd_examples)
 
-    p = sub.add_parser("build-fmu", help="build the FMUs (same as python build_fmu.py)")
+    p = sub.add_parser("build-fmu", help="build the FMUs (as python build_fmu.py) and the "
+                       "standard SSP systems (rotary_step, drill_ahead, slide_toolface)")
     p.add_argument("--out", default="build/fmu", help="output folder (default build/fmu)")
+    p.add_argument("--no-systems", action="store_true",
+                   help="only the FMUs, not the standard SSP systems in OUT/systems")
     p.set_defaults(func=_cmd_build_fmu)
 
     p = sub.add_parser("cosim", help="run an SSP system of FMUs (Gauss-Seidel master)",
