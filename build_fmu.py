@@ -67,13 +67,8 @@ def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any
     if ctl["tool_face_time_constant_s"] is not None:
         tool_face["time_constant"] = ctl["tool_face_time_constant_s"]
     defaults = {
-        "DrillString": {
-            "case": case_name,
-            "internal_step": case.value("solver", "dt_s"),
-            "mwd_update_period": mwd["update_period_s"],
-            "mwd_latency": mwd["latency_s"],
-            "tool_face_offset": mwd["tool_face_offset_deg"],
-        },
+        # internal_step, mwd_* and tool_face_offset stay unset: they follow the case chosen
+        "DrillString": {"case": case_name},
         "HoistPI": {"kp": tn.hoist_kp, "ti": tn.hoist_ti_s,
                     "hook_load_bias": tn.hook_load_bias_n, "max_hook_load": tn.max_hook_load_n},
         "TopDrivePI": {"kp": tn.top_drive_kp, "ti": tn.top_drive_ti_s,

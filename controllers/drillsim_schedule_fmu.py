@@ -18,6 +18,9 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.variables import Real, String
 
+# a case's schedule is read through drillsim.runner, which loads numba: see there
+common.preload_native_libraries("scipy.linalg", "numba")
+
 #: Schedule used when the master does not set ``table`` (overridden by the defaults file).
 DEFAULT_TABLE = "appalachia"
 

@@ -18,7 +18,8 @@ Why the pieces look the way they do (pythonfmu 0.7.0):
   with the same message.
 - The wrapper forwards log messages only when the master turned logging on
   (``loggingOn``/``debug_logging=True``); errors are therefore also written to stderr
-  (set ``DRILLSIM_FMU_QUIET=1`` to silence that).
+  (set ``DRILLSIM_FMU_QUIET=1`` to silence that). It passes the text as the logger's printf
+  format, so '%' must be escaped.
 """
 
 from __future__ import annotations
@@ -34,6 +35,30 @@ from typing import Any
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu.enums import Fmi2Status
+
+
+def preload_native_libraries(*modules: str) -> None:
+    """Import native-code packages now, while the FMU is being instantiated.
+
+    With pythonfmu 0.7.0 a process that loads scipy (libgfortran) or numba (llvmlite) for the
+    first time after a pythonfmu FMU started up often aborts at exit: glibc reports
+    "corrupted double-linked list" in a library finalizer (libgfortran's close_units,
+    openblas's thread shutdown) after all the work is done; seen with fmpy and libcosim as
+    masters. Importing them at the FMU's import makes that rare; a master that imports scipy
+    and numba before instantiating the first FMU makes it rarer still.
+    """
+    import importlib
+
+    for name in modules or ("scipy.linalg",):
+        if name in sys.modules:
+            continue
+        try:
+            importlib.import_module(name)
+        except ImportError:  # optional here; drillsim reports what it really needs
+            pass
+
+
+preload_native_libraries()
 
 #: File with the build's default parameter values (the gains tuned for the default case),
 #: written by build_fmu.py into every FMU's resources folder.
@@ -155,6 +180,33 @@ def finish_model_description(root: Element, units: Mapping[str, str | tuple[str,
     return root
 
 
+# --------------------------------------------------------------------------- the package
+
+
+def ensure_drillsim(resources: str | os.PathLike[str] | None) -> None:
+    """Keep the shared ``drillsim`` package usable when the folder it was imported from is
+    gone (call before importing from it).
+
+    All FMUs in a process share one imported ``drillsim``: the copy of the first FMU that
+    imported it. Masters such as fmpy's ``simulate_fmu`` delete an FMU's extracted folder
+    when its run ends, and the next FMU then finds neither drillsim's modules not yet
+    imported nor its bundled examples. This points both at this FMU's own, identical copy.
+    Nothing changes while the original folder exists (e.g. an installed drillsim).
+    """
+    mod = sys.modules.get("drillsim")
+    if mod is None or not resources:
+        return  # the import will find this FMU's copy (resources is first on sys.path)
+    own = Path(resources) / "drillsim"
+    if not own.is_dir():
+        return
+    paths = list(getattr(mod, "__path__", []))
+    if not any(Path(p).is_dir() for p in paths) and str(own) not in paths:
+        mod.__path__.append(str(own))
+    res = sys.modules.get("drillsim.resources")
+    if res is not None and not Path(res.EXAMPLES_DIR).is_dir():
+        res.EXAMPLES_DIR = own / "examples"
+
+
 # --------------------------------------------------------------------------- defaults
 
 
@@ -214,8 +266,13 @@ def describe(exc: BaseException, what: str) -> str:
 
 
 def report_error(slave: Any, message: str) -> str:
-    """Log ``message`` with status fmi2Error (and to stderr unless DRILLSIM_FMU_QUIET=1)."""
-    slave.log(message, Fmi2Status.error)
+    """Log ``message`` with status fmi2Error (and to stderr unless DRILLSIM_FMU_QUIET=1).
+
+    The FMI logger takes a printf format string and pythonfmu passes the text as that format,
+    so '%' is escaped: an unescaped "%s" crashes a master whose logger formats the message
+    (fmpy's does).
+    """
+    slave.log(message.replace("%", "%%"), Fmi2Status.error)
     if os.environ.get("DRILLSIM_FMU_QUIET", "") in ("", "0"):
         print(f"[{slave.modelName} {slave.instance_name}] ERROR: {message}", file=sys.stderr,
               flush=True)
@@ -241,6 +298,7 @@ def check_time(current_time: float, fmu_time: float, step_size: float) -> None:
 def initialize(slave: Any, what: str, init: Callable[[], None]) -> None:
     """Run ``init`` for fmi2ExitInitializationMode; an error is logged and remembered."""
     try:
+        ensure_drillsim(slave.resources)
         init()
     except Exception as exc:  # every error becomes a logged message, never fmi2Fatal
         slave._ready = False

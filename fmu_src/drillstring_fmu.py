@@ -5,10 +5,10 @@ Contract: /work/shared/spec/INTERFACE.md §1. SI variables; the physics is
 
 Parameters: ``case`` (a case TOML path — relative paths are tried against the working
 directory — or the name of a bundled example), ``internal_step`` [s], ``mwd_update_period``
-[s], ``mwd_latency`` [s], ``tool_face_offset`` [deg]. A parameter the master sets wins; one it
-leaves alone takes the case file's value (``solver.dt_s``, ``mwd.update_period_s``,
-``mwd.latency_s``, ``mwd.tool_face_offset_deg``) and reads back as that value after
-initialization.
+[s], ``mwd_latency`` [s], ``tool_face_offset`` [deg]. A parameter the master sets (or that
+``resources/drillsim_fmu_defaults.json`` presets) wins; one left alone takes the case file's
+value (``solver.dt_s``, ``mwd.update_period_s``, ``mwd.latency_s``,
+``mwd.tool_face_offset_deg``) and reads back as that value after initialization.
 
 The simulation is built in fmi2ExitInitializationMode (static equilibrium: the string hanging
 from the block at rest), so the outputs are valid right after initialization; the numba
@@ -27,6 +27,8 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.variables import Boolean, Real, String
+
+common.preload_native_libraries("scipy.linalg", "numba")  # see there: exit-time aborts
 
 #: Case used when the master does not set ``case`` (overridden by the build's defaults file).
 DEFAULT_CASE = "appalachia"
@@ -112,6 +114,8 @@ class DrillString(Fmi2Slave):
             setter=self._params.setter(self, "case")))
         for name, _, value, desc in PARAMETERS:
             setattr(self, name, float(defaults.get(name, value)))
+            if name in defaults:  # a preset in the defaults file counts as set
+                self._params.explicit.add(name)
             self.register_variable(Real(
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                 description=desc + " (if not set: the case file's value)",

@@ -41,9 +41,16 @@ from pathlib import Path
 _src = Path(os.environ["DRILLSIM_TEST_FMU_SRC"]).resolve()
 sys.path[:] = [p for p in sys.path if not p or Path(p).resolve() != _src]
 assert "drillsim" not in sys.modules
+# As a master should (see drillsim_fmu_common._preload_native_libraries): scipy's and
+# numba's native libraries loaded before the first pythonfmu FMU, or the process may abort
+# at exit.
+import numba
+import scipy.linalg
+import ctypes
 import fmpy.fmi2 as f2
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from fmpy.logging import addLoggerProxy
 
 LOG = []
 
@@ -54,6 +61,8 @@ CALLBACKS = f2.fmi2CallbackFunctions()
 CALLBACKS.logger = f2.fmi2CallbackLoggerTYPE(_log)
 CALLBACKS.allocateMemory = f2.fmi2CallbackAllocateMemoryTYPE(f2.calloc)
 CALLBACKS.freeMemory = f2.fmi2CallbackFreeMemoryTYPE(f2.free)
+addLoggerProxy(ctypes.byref(CALLBACKS))  # formats the printf-style message, as fmpy does
+INSTANCES = []
 
 
 class Fmu:
@@ -74,6 +83,14 @@ class Fmu:
         self.s.exitInitializationMode()
         self.t = start
         self.instantiate_s, self.init_s = t1 - t0, time.perf_counter() - t1
+        self.open = True
+        INSTANCES.append(self)
+
+    def close(self):
+        if self.open:
+            self.open = False
+            self.s.terminate()
+            self.s.freeInstance()
 
     def set(self, name, value):
         v = self.var[name]
@@ -86,6 +103,8 @@ class Fmu:
         getter = {"Real": self.s.getReal, "Integer": self.s.getInteger,
                   "Boolean": self.s.getBoolean, "String": self.s.getString}[v.type]
         value = getter([v.valueReference])[0]
+        if v.type == "String" and isinstance(value, bytes):
+            return value.decode("utf-8")
         return bool(value) if v.type == "Boolean" else value
 
     def outputs(self):
@@ -97,7 +116,15 @@ class Fmu:
 
 
 def result(obj):
-    print("RESULT " + json.dumps(obj))
+    """Free every instance, report, and leave without running the native exit handlers:
+    with pythonfmu FMUs and numba in one process, glibc sometimes aborts in them at exit
+    ("corrupted double-linked list" freeing thread TLS in openblas's/libgfortran's
+    finalizers), after all the work is done. That is not what these tests are about."""
+    for fmu in reversed(INSTANCES):
+        fmu.close()
+    print("RESULT " + json.dumps(obj), flush=True)
+    sys.stderr.flush()
+    os._exit(0)
 '''
 
 
@@ -290,6 +317,29 @@ def test_drillstring_from_another_folder(fmu_dir: Path, tmp_path: Path) -> None:
           f"numba compile) {res['init_s']:.2f} s, doStep(10 ms) {1e3 * res['step_s']:.3f} ms")
 
 
+def test_defaults_file_presets_parameters(drillstring_dir: Path, tmp_path: Path) -> None:
+    """resources/drillsim_fmu_defaults.json presets parameters as if the master set them
+    (how String parameters reach the FMU through masters without String support)."""
+    import shutil
+
+    unzipped = tmp_path / "preset"
+    shutil.copytree(drillstring_dir, unzipped)
+    defaults = unzipped / "resources" / "drillsim_fmu_defaults.json"
+    data = json.loads(defaults.read_text())
+    data["DrillString"] = {"case": SMALL_CASE, "mwd_update_period": 3.0}
+    defaults.write_text(json.dumps(data))
+    res = run_fmu_script(f"""
+        f = Fmu({str(unzipped)!r})
+        f.step(0.01)
+        result({{n: f.get(n) for n in ("case", "mwd_update_period", "mwd_latency",
+                                       "hole_depth")}})
+    """, cwd=tmp_path)
+    assert res["case"] == SMALL_CASE
+    assert res["mwd_update_period"] == 3.0  # preset
+    assert res["mwd_latency"] == 5.0  # not preset: the case's (default) value
+    assert res["hole_depth"] == pytest.approx(5100 * FT)
+
+
 CONTROLLER_SCRIPTS = {
     "HoistPI": """
         f = Fmu(PATH, {"kp": 1000.0, "ti": 2.0, "hook_load_bias": 5e5, "max_hook_load": 1e6})
@@ -436,23 +486,22 @@ def test_missing_case_is_an_error_at_initialization(drillstring_dir: Path,
                                                     tmp_path: Path) -> None:
     res = run_fmu_script(f"""
         from fmpy.fmi1 import FMICallException
-        f = Fmu({str(drillstring_dir)!r}, {{"case": "no/such/case.toml"}})
+        f = Fmu({str(drillstring_dir)!r}, {{"case": "no/such/100%s_case.toml"}})
         init_log = list(LOG)
         status = None
         try:
             f.step(0.01)
         except FMICallException as exc:
             status = exc.status
-        f.s.terminate()
-        f.s.freeInstance()
+        f.close()
         result({{"init_log": init_log, "log": LOG, "status": status}})
     """, cwd=tmp_path)
     init_errors = [m[2] for m in res["init_log"] if m[0] == 3]
     assert len(init_errors) == 1
-    assert "parameter case" in init_errors[0] and "no/such/case.toml" in init_errors[0]
+    assert "parameter case" in init_errors[0] and "no/such/100%s_case.toml" in init_errors[0]
     assert "no such case file" in init_errors[0]
     assert res["status"] == 2  # every later doStep is refused, with the reason
-    assert "refused" in res["log"][-1][2] and "no/such/case.toml" in res["log"][-1][2]
+    assert "refused" in res["log"][-1][2] and "100%s_case.toml" in res["log"][-1][2]
     assert not any(m[0] == 4 for m in res["log"])
 
 
