@@ -37,6 +37,25 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu.enums import Fmi2Status
 
 
+def pin_cxx_runtime() -> None:
+    """Keep the C++ runtime loaded for the life of the process (Linux).
+
+    A Python host is plain C: the FMU's binary is what brings libstdc++ into the process.
+    When the master frees the FMU (fmpy unloads its binary), libraries that were loaded
+    while it lived (llvmlite for numba, scipy's) can be left with exit-time destructors
+    against a runtime that went away. Measured here with a fresh venv, DrillString alone,
+    `fmi2FreeInstance` then exit: 3 aborts in 4 runs without this, 0 in 4 with it.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        ctypes.CDLL("libstdc++.so.6")  # never closed: the reference lives with the process
+    except OSError:
+        pass
+
+
 def preload_native_libraries(*modules: str) -> None:
     """Import native-code packages now, while the FMU is being instantiated.
 
@@ -49,6 +68,7 @@ def preload_native_libraries(*modules: str) -> None:
     """
     import importlib
 
+    pin_cxx_runtime()
     for name in modules or ("scipy.linalg",):
         if name in sys.modules:
             continue
