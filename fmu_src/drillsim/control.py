@@ -180,7 +180,48 @@ class PIController:
         self.output = _finite(state["output"], "output", "PIController.set_state")
 
 
-class HoistPI:
+class _RigPI:
+    """What the rig's PI loops share: a :class:`PIController` inside, named for its job."""
+
+    _pi: PIController
+
+    @property
+    def ti_s(self) -> float:
+        """Integral time [s]."""
+        return self._pi.ti_s
+
+    @property
+    def output(self) -> float:
+        """Last output (hook load [N] or torque [N·m])."""
+        return self._pi.output
+
+    @property
+    def saturated(self) -> bool:
+        """True when the last output sat at a limit."""
+        return self._pi.saturated
+
+    def step(self, setpoint: float, measurement: float, dt_s: float) -> float:
+        """Advance by ``dt_s`` [s] and return the new output."""
+        return self._pi.step(setpoint, measurement, dt_s)
+
+    def preset_output(self, output: float) -> None:
+        """Start bumplessly at ``output``."""
+        self._pi.preset_output(output)
+
+    def reset(self) -> None:
+        """Zero the integral."""
+        self._pi.reset()
+
+    def get_state(self) -> dict[str, float]:
+        """``{"integral": ∫e dt, "output": last output}``."""
+        return self._pi.get_state()
+
+    def set_state(self, state: Mapping[str, float]) -> None:
+        """Restore a state from :meth:`get_state`."""
+        self._pi.set_state(state)
+
+
+class HoistPI(_RigPI):
     """Draw-works block-speed PI: block velocity [m/s, + downward] → hook load [N, + up].
 
     More hook load lifts the block (slows its descent), so the law is reverse acting::
@@ -191,6 +232,7 @@ class HoistPI:
     slower than the set point (v < v_set, e > 0) lowers the hook load; a too-fast descent
     raises it. ``hook_load_bias_n`` is typically the static hook load (block + buoyed
     string − wanted WOB); :meth:`preset_output` gives a bumpless start instead.
+    ``step(block_velocity_setpoint, block_velocity, dt_s)`` returns the hook load [N].
     """
 
     def __init__(
@@ -213,11 +255,6 @@ class HoistPI:
         self._pi = PIController(-kp, ti_s, hook_load_bias_n, 0.0, hi, anti_windup)
 
     @property
-    def ti_s(self) -> float:
-        """Integral time [s]."""
-        return self._pi.ti_s
-
-    @property
     def hook_load_bias_n(self) -> float:
         """Hook load at zero error and integral [N]."""
         return self._pi.bias
@@ -227,42 +264,13 @@ class HoistPI:
         """Upper hook-load limit [N]."""
         return self._pi.out_max
 
-    @property
-    def output(self) -> float:
-        """Last hook load [N]."""
-        return self._pi.output
 
-    @property
-    def saturated(self) -> bool:
-        """True when the last hook load sat at 0 or at the maximum."""
-        return self._pi.saturated
-
-    def step(self, block_velocity_setpoint: float, block_velocity: float, dt_s: float) -> float:
-        """Advance by ``dt_s`` [s]; velocities [m/s, + downward]; return hook load [N]."""
-        return self._pi.step(block_velocity_setpoint, block_velocity, dt_s)
-
-    def preset_output(self, hook_load_n: float) -> None:
-        """Start bumplessly at ``hook_load_n`` [N] (e.g. the string hanging at rest)."""
-        self._pi.preset_output(hook_load_n)
-
-    def reset(self) -> None:
-        """Zero the integral."""
-        self._pi.reset()
-
-    def get_state(self) -> dict[str, float]:
-        """``{"integral": ∫e dt [m], "output": hook load [N]}``."""
-        return self._pi.get_state()
-
-    def set_state(self, state: Mapping[str, float]) -> None:
-        """Restore a state from :meth:`get_state`."""
-        self._pi.set_state(state)
-
-
-class TopDrivePI:
+class TopDrivePI(_RigPI):
     """Top-drive speed PI: speed [rad/s, clockwise +] → motor torque [N·m, clockwise +].
 
     ``torque = bias + kp·(e + ∫e dt / ti)``, ``e = ω_set − ω``, clipped to
     ``±torque_limit_nm`` with conditional-integration anti-windup.
+    ``step(speed_setpoint, speed, dt_s)`` returns the torque [N·m].
     """
 
     def __init__(
@@ -281,11 +289,6 @@ class TopDrivePI:
         self._pi = PIController(kp, ti_s, bias_nm, -lim, lim, anti_windup)
 
     @property
-    def ti_s(self) -> float:
-        """Integral time [s]."""
-        return self._pi.ti_s
-
-    @property
     def torque_limit_nm(self) -> float:
         """Symmetric torque limit [N·m]."""
         return self._pi.out_max
@@ -294,36 +297,6 @@ class TopDrivePI:
     def bias_nm(self) -> float:
         """Torque at zero error and integral [N·m]."""
         return self._pi.bias
-
-    @property
-    def output(self) -> float:
-        """Last torque [N·m]."""
-        return self._pi.output
-
-    @property
-    def saturated(self) -> bool:
-        """True when the last torque sat at ±torque_limit_nm."""
-        return self._pi.saturated
-
-    def step(self, speed_setpoint: float, speed: float, dt_s: float) -> float:
-        """Advance by ``dt_s`` [s]; speeds [rad/s]; return top-drive torque [N·m]."""
-        return self._pi.step(speed_setpoint, speed, dt_s)
-
-    def preset_output(self, torque_nm: float) -> None:
-        """Start bumplessly at ``torque_nm`` [N·m]."""
-        self._pi.preset_output(torque_nm)
-
-    def reset(self) -> None:
-        """Zero the integral."""
-        self._pi.reset()
-
-    def get_state(self) -> dict[str, float]:
-        """``{"integral": ∫e dt [rad], "output": torque [N·m]}``."""
-        return self._pi.get_state()
-
-    def set_state(self, state: Mapping[str, float]) -> None:
-        """Restore a state from :meth:`get_state`."""
-        self._pi.set_state(state)
 
 
 # --------------------------------------------------------------------------- tuning
