@@ -1,6 +1,6 @@
 """The benchmark suite: one command, one table, results as JSON for comparison between commits.
 
-    python bench/run.py [--quick] [--dt 0.001] [--skip-fmu] [--skip-sweep] [--workers N]
+    python bench/run.py [--quick] [--dt 0.001 0.01] [--skip-fmu] [--skip-sweep] [--workers N]
 
 Rows: (a) Appalachia 8,250 ft step test (30 s), (b) the same at 5,000 / 12,000 / 20,000 ft
 (cost versus node count), (c) the ``slide_toolface`` closed loop through FMUs at a 10 ms
@@ -84,7 +84,9 @@ def fmu_loop_rows(sim_s: float, dts: tuple[float, ...]) -> list[dict[str, float]
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--dt", type=float, default=0.001, help="Newmark step [s]")
+    ap.add_argument("--dt", type=float, nargs="+", default=[0.001, 0.01],
+                    help="Newmark steps [s] for (a)/(b) (default 0.001 and 0.01, the largest "
+                    "step tests/test_timestep.py accepts)")
     ap.add_argument("--quick", action="store_true", help="one repetition, no 20,000 ft row")
     ap.add_argument("--skip-sweep", action="store_true")
     ap.add_argument("--skip-fmu", action="store_true")
@@ -93,12 +95,13 @@ def main() -> None:
     repeat = 1 if args.quick else 3
     rows = []
     depths = (8250.0, 5000.0, 12000.0) if args.quick else (8250.0, 5000.0, 12000.0, 20000.0)
-    for depth in depths:
-        best = max((measure(depth, args.dt) for _ in range(repeat)),
-                   key=lambda r: r["real_time_factor"])
-        rows.append({"case": f"appalachia step {depth:.0f} ft", **best})
+    for dt in args.dt:
+        for depth in depths:
+            best = max((measure(depth, dt) for _ in range(repeat)),
+                       key=lambda r: r["real_time_factor"])
+            rows.append({"case": f"appalachia step {depth:.0f} ft", **best})
     if not args.skip_fmu:
-        rows.extend(fmu_loop_rows(60.0 if args.quick else 300.0, (0.001, 0.005)))
+        rows.extend(fmu_loop_rows(60.0 if args.quick else 300.0, tuple(args.dt)))
     if not args.skip_sweep:
         rows.append(sweep_row(args.workers))
     print(f"{'case':<30}{'nodes':>6}{'dt s':>8}{'sim s':>8}{'wall s':>8}{'RTF':>8}"
