@@ -172,7 +172,8 @@ def test_lag_grows_with_open_hole_friction(friction_pair):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="simulator finding (docs/validation.md, sensitivity): "
                    "friction goes into the dead time; with the same move the position-test τ "
-                   "falls (1.74 s at μ 0.1 to 1.41 s at μ 0.5, 7,000 ft)")
+                   "falls (1.74 s at μ 0.1 to 1.41 s at μ 0.5, 7,000 ft) off bottom; while "
+                   "sliding τ does grow with friction (tests/test_slide_test.py)")
 def test_tau_grows_with_open_hole_friction(friction_pair):
     lo, hi = friction_pair
     assert hi.time_constant_s > lo.time_constant_s

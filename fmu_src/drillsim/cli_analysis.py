@@ -25,10 +25,37 @@ def _show_progress(args: argparse.Namespace) -> bool:
     return (not args.quiet and sys.stderr.isatty()) or args.progress
 
 
+def _cmd_slide_test(args: argparse.Namespace) -> int:
+    """``step-test --method slide``: T_d and τ of the tool face while sliding on bottom."""
+    from .case import load_case
+    from .slide_test import slide_step_test
+
+    kwargs = {"move_deg": args.move_deg} if args.move_deg is not None else {}
+    if args.flow_gpm:  # the slide needs the motor running: 400 gpm unless given
+        kwargs["flow_gpm"] = args.flow_gpm
+    result = slide_step_test(load_case(args.case), rop_ft_per_h=args.rop_ft_per_h,
+                             move_rpm=args.slide_move_rpm, **kwargs)
+    summary = result.summary()
+    if args.json:
+        print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                          for k, v in summary.items()}, indent=2))
+    else:
+        for key in ("dead_time_s", "time_constant_s", "analytical_time_constant_s"):
+            print(f"{key} {summary[key]:.3f}")
+        print("method slide")
+        print(f"{args.case}: sliding at {summary['rop_ft_per_h']:.0f} ft/h with "
+              f"{summary['wob_lbf']:,.0f} lbf WOB; a {summary['move_deg']:g} deg top-drive move "
+              f"turned the tool face {summary['tool_face_change_deg']:.1f} deg; analytical = "
+              "viscous sliding friction c/k", file=sys.stderr)
+    return 0
+
+
 def _cmd_step_test(args: argparse.Namespace) -> int:
     from .analysis import plot_step_test, step_test
     from .case import load_case
 
+    if args.method == "slide":
+        return _cmd_slide_test(args)
     case = load_case(args.case)
     if args.wob_lbf is not None:  # bit on bottom: hole depth = bit depth
         from .model import build_model
@@ -111,9 +138,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
 def _step_options(p: argparse.ArgumentParser, method_default: str = "position") -> None:
     p.add_argument("--rpm", type=float, default=60.0,
                    help="top-drive speed of the step or of the move [rpm] (default 60)")
-    p.add_argument("--method", choices=("position", "speed"), default=method_default,
+    p.add_argument("--method", choices=("position", "speed", "slide"), default=method_default,
                    help="position: 0 -> RPM -> 0 move, housing angle (thesis); speed: 0 -> RPM "
-                   "step, housing speed (default %(default)s)")
+                   "step, housing speed; slide: a small top-drive move while sliding on "
+                   "bottom, tool face (step-test only; default %(default)s)")
     p.add_argument("--move-deg", type=float,
                    help="top-drive move of the position test [deg] (default: the steady "
                    "wind-up twist plus one turn, rounded up to whole turns)")
@@ -133,6 +161,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("case", help="case TOML or bundled case name")
     _step_options(p)
     p.add_argument("--flow-gpm", type=float, default=0.0, help="pump flow [gpm] (default 0)")
+    p.add_argument("--rop-ft-per-h", type=float, default=60.0,
+                   help="--method slide: sliding ROP [ft/h] (default 60)")
+    p.add_argument("--slide-move-rpm", type=float, default=5.0,
+                   help="--method slide: top-drive speed of the move [rpm] (default 5; the "
+                   "move is --move-deg, default 90)")
     p.add_argument("--wob-lbf", type=float,
                    help="put the bit on bottom and slack off this WOB [lbf] before the step")
     p.add_argument("--json", action="store_true", help="JSON with all details")
