@@ -668,6 +668,101 @@ def study_sensitivity(folder: Path, ctx: Context) -> Report:
         [png], [("Sensitivity", rows, cols)], [path])
 
 
+def _slide_row(case_name: str, overrides: dict[str, Any], labels: dict[str, Any]
+               ) -> dict[str, Any]:
+    """One sliding step test (worker function: module level so processes can run it)."""
+    from .slide_test import slide_step_test
+
+    started = time.perf_counter()
+    try:
+        result = slide_step_test(load_case(case_name).with_overrides(overrides), dt=0.005,
+                                 observe_s=900.0)
+        row = {**labels, **result.summary()}
+    except Exception as exc:  # report the failing case and keep the others
+        row = {**labels, "error": f"{type(exc).__name__}: {exc}"}
+    row["wall_s"] = time.perf_counter() - started
+    return row
+
+
+def study_slide(folder: Path, ctx: Context) -> Report:
+    tasks = [("appalachia", {"string.bit_depth_ft": md}, {"series": "appalachia MD",
+                                                            "md_ft": md, "mu_open": 0.3})
+             for md in (5000.0, 6000.0, 7000.0, 8000.0)]
+    tasks += [("well_lateral", {"friction.open_hole": mu}, {"series": "lateral friction",
+                                                             "md_ft": 5000.0, "mu_open": mu})
+              for mu in (0.2, 0.3, 0.4)]
+    ex = ctx.executor()
+    if ex is None:
+        rows = [_slide_row(*t) for t in tasks]
+    else:
+        rows = [f.result() for f in [ex.submit(_slide_row, *t) for t in tasks]]
+    cols = ["series", "md_ft", "mu_open", "dead_time_s", "time_constant_s",
+            "analytical_time_constant_s", "tool_face_change_deg", "wob_lbf", "rop_ft_per_h",
+            "wall_s"]
+    path = folder / "slide_step_tests.csv"
+    write_csv(path, rows, cols)
+    app = [r for r in rows if r["series"] == "appalachia MD"]
+    fri = [r for r in rows if r["series"] == "lateral friction"]
+    tau_md = [_num(r.get("time_constant_s")) for r in app]
+    td_md = [_num(r.get("dead_time_s")) for r in app]
+    tau_mu = [_num(r.get("time_constant_s")) for r in fri]
+    td_mu = [_num(r.get("dead_time_s")) for r in fri]
+    png = folder / "slide_step_tests.png"
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    md = [r["md_ft"] for r in app]
+    ax1.plot(md, tau_md, "o-", label="τ sliding")
+    ax1.plot(md, td_md, "s-", label="T_d sliding")
+    ax1.plot(md, [_num(r.get("analytical_time_constant_s")) for r in app], "^--",
+             label="viscous c/k")
+    ax1.plot([5000, 8000], [_field_tau(5000), _field_tau(8000)], "k:", label="field τ")
+    ax1.set_xlabel("bit depth [ft]")
+    ax1.set_ylabel("time [s]")
+    ax1.set_title("Appalachia, sliding at 60 ft/h")
+    ax1.legend(fontsize=8)
+    ax2.plot([r["mu_open"] for r in fri], tau_mu, "o-", label="τ sliding")
+    ax2.plot([r["mu_open"] for r in fri], td_mu, "s-", label="T_d sliding")
+    ax2.set_xlabel("open-hole friction factor [-]")
+    ax2.set_ylabel("time [s]")
+    ax2.set_title("5,000 ft lateral, sliding at 60 ft/h")
+    ax2.legend(fontsize=8)
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    obs = [f"Appalachia sliding: τ {', '.join(_f(x, 1) for x in tau_md)} s and T_d "
+           f"{', '.join(_f(x, 1) for x in td_md)} s at 5,000 / 6,000 / 7,000 / 8,000 ft "
+           "(field τ ≈ 8 → 20 s).",
+           f"Lateral, open-hole μ 0.2 / 0.3 / 0.4: τ {', '.join(_f(x, 1) for x in tau_mu)} s, "
+           f"T_d {', '.join(_f(x, 1) for x in td_mu)} s.",
+           "Off bottom (the thesis's tests, studies above) the housing follows a move within "
+           "seconds and friction goes into the dead time; sliding, the same strings answer "
+           "a 90° move with T_d and τ of tens of seconds that grow with MD and friction: the "
+           "axial motion turns torsional Coulomb friction into a viscous torque μF_N r²/u̇ per "
+           "contact. The viscous estimate c/k overestimates the simulated τ (a distributed "
+           "damped string relaxes faster than one lump), but ranks the cases the same way."]
+    return Report(
+        "slide", "Dead time and time constant while sliding (what a slide controller faces)",
+        "`drillsim step-test CASE --method slide`: the string slides on bottom at 60 ft/h "
+        "with the motor at 400 gpm (draw-works PI tuned to the bit's dWOB/dROP), then the top "
+        "drive turns 90° at 5 rpm; T_d and τ of the tool face (drift before the move removed, "
+        "thresholds of `docs/analysis.md`); beside it the viscous estimate c/k, c = Σ μF_N r²/u̇.",
+        "T_d and τ grow with MD and with friction (CONTROL.md: τ grows with MD in laterals, "
+        "≈ 8 s at 5,000 ft to ≈ 20 s at 8,000 ft as tuned by Marcellus operators).",
+        obs,
+        [("τ grows with MD while sliding", bool(np.all(np.diff(tau_md) > 0))),
+         ("T_d grows with MD while sliding", bool(np.all(np.diff(td_md) > 0))),
+         ("τ grows with open-hole friction while sliding", bool(np.all(np.diff(tau_mu) > 0))),
+         ("τ at 5,000 ft within 50 % of the field's 8 s", abs(tau_md[0] - 8.0) <= 4.0),
+         ("τ at 8,000 ft within 50 % of the field's 20 s", abs(tau_md[-1] - 20.0) <= 10.0)],
+        [png], [("Sliding step tests", rows, cols)], [path])
+
+
 STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "static": study_static,
     "strings": study_strings,
@@ -677,6 +772,7 @@ STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "appalachia": study_appalachia,
     "groundbirch": study_groundbirch,
     "sensitivity": study_sensitivity,
+    "slide": study_slide,
 }
 
 
