@@ -15,8 +15,8 @@ from typing import Any
 import drillsim_fmu_common as common
 from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
-from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
-from pythonfmu.variables import Real, String
+from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+from pythonfmu.variables import String
 
 # a case's schedule is read through drillsim.runner, which loads numba: see there
 common.preload_native_libraries("scipy.linalg", "numba")
@@ -56,7 +56,7 @@ def load_schedule(name: str) -> Any:
     return case_schedule(load_case(name))
 
 
-class Schedule(Fmi2Slave):
+class Schedule(common.SlaveBasics, Fmi2Slave):
     author = "drillsim"
     description = "Set-point schedule (drillsim.schedule): rows held until the next row"
     default_experiment = DefaultExperiment(start_time=0.0, step_size=0.01)
@@ -74,18 +74,7 @@ class Schedule(Fmi2Slave):
         self.register_variable(String(
             "table", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
             description="schedule CSV or case TOML (a path or a bundled name)"))
-        for name, _, desc in OUTPUTS:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.exact, description=desc))
-
-    def to_xml(self, model_options: dict[str, str] | None = None):
-        return common.finish_model_description(super().to_xml(model_options or {}), self.UNITS)
-
-    def setup_experiment(self, start_time: float, stop_time: float | None = None,
-                         tolerance: float | None = None) -> None:
-        self._time = float(start_time)
+        common.add_outputs(self, OUTPUTS)
 
     def exit_initialization_mode(self) -> None:
         common.initialize(self, "Schedule", self._initialize)

@@ -52,7 +52,7 @@ PARAMETERS = (
 STATE_VALUES = tuple(n for n, _, _ in INPUTS) + (OUTPUT[0], "moving")
 
 
-class ToolFaceController(Fmi2Slave):
+class ToolFaceController(common.SlaveBasics, Fmi2Slave):
     author = "drillsim"
     description = ("Tool-face controller (move and wait): tool-face set point and MWD tool "
                    "face -> top-drive speed set point (drillsim.control)")
@@ -69,15 +69,8 @@ class ToolFaceController(Fmi2Slave):
         self._ready = False
         self._failure: str | None = None
         self._time = 0.0
-        for name, _, desc in INPUTS:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous,
-                                        description=desc))
-        for name, _, value, _, _, desc in PARAMETERS:
-            setattr(self, name, float(defaults.get(name, value)))
-            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
-                                        variability=Fmi2Variability.fixed, description=desc))
+        common.add_inputs(self, INPUTS)
+        common.add_parameters(self, PARAMETERS, defaults)
         self.max_corrections = int(defaults.get("max_corrections", 2))
         self.register_variable(Integer("max_corrections", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,
@@ -91,13 +84,6 @@ class ToolFaceController(Fmi2Slave):
                                        variability=Fmi2Variability.discrete,
                                        initial=Fmi2Initial.exact,
                                        description="a top-drive move is under way"))
-
-    def to_xml(self, model_options: dict[str, str] | None = None):
-        return common.finish_model_description(super().to_xml(model_options or {}), self.UNITS)
-
-    def setup_experiment(self, start_time: float, stop_time: float | None = None,
-                         tolerance: float | None = None) -> None:
-        self._time = float(start_time)
 
     def exit_initialization_mode(self) -> None:
         common.initialize(self, "ToolFaceController", self._initialize)

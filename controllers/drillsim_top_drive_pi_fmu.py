@@ -33,7 +33,7 @@ PARAMETERS = (
 STATE_VALUES = tuple(n for n, _, _ in INPUTS) + (OUTPUT[0],)
 
 
-class TopDrivePI(Fmi2Slave):
+class TopDrivePI(common.SlaveBasics, Fmi2Slave):
     author = "drillsim"
     description = "Top-drive speed PI: speed -> top-drive torque (drillsim.control)"
 
@@ -49,26 +49,12 @@ class TopDrivePI(Fmi2Slave):
         self._ready = False
         self._failure: str | None = None
         self._time = 0.0
-        for name, _, desc in INPUTS:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous,
-                                        description=desc))
-        for name, _, value, desc in PARAMETERS:
-            setattr(self, name, float(defaults.get(name, value)))
-            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
-                                        variability=Fmi2Variability.fixed, description=desc))
+        common.add_inputs(self, INPUTS)
+        common.add_parameters(self, PARAMETERS, defaults)
         self.top_drive_torque = 0.0
         self.register_variable(Real(OUTPUT[0], causality=Fmi2Causality.output,
                                     variability=Fmi2Variability.continuous,
                                     initial=Fmi2Initial.exact, description=OUTPUT[2]))
-
-    def to_xml(self, model_options: dict[str, str] | None = None):
-        return common.finish_model_description(super().to_xml(model_options or {}), self.UNITS)
-
-    def setup_experiment(self, start_time: float, stop_time: float | None = None,
-                         tolerance: float | None = None) -> None:
-        self._time = float(start_time)
 
     def exit_initialization_mode(self) -> None:
         common.initialize(self, "TopDrivePI", self._initialize)

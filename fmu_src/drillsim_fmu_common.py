@@ -34,7 +34,8 @@ from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu.enums import Fmi2Status
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Real
 
 
 def pin_cxx_runtime() -> None:
@@ -198,6 +199,54 @@ def finish_model_description(root: Element, units: Mapping[str, str | tuple[str,
             index = i + 1
     root.insert(index, defs)
     return root
+
+
+# --------------------------------------------------------------------------- variables
+
+
+def add_inputs(slave: Any, specs: Iterable[tuple[str, ...]]) -> None:
+    """Register continuous Real inputs ``(name, unit, description)``, starting at 0."""
+    for name, _unit, desc in specs:
+        setattr(slave, name, 0.0)
+        slave.register_variable(Real(name, causality=Fmi2Causality.input,
+                                     variability=Fmi2Variability.continuous, description=desc))
+
+
+def add_outputs(slave: Any, specs: Iterable[tuple[str, ...]]) -> None:
+    """Register continuous Real outputs ``(name, unit, description)`` (``initial="exact"``);
+    an attribute the slave already set keeps its value, others start at 0."""
+    for name, _unit, desc in specs:
+        if not hasattr(slave, name):
+            setattr(slave, name, 0.0)
+        slave.register_variable(Real(name, causality=Fmi2Causality.output,
+                                     variability=Fmi2Variability.continuous,
+                                     initial=Fmi2Initial.exact, description=desc))
+
+
+def add_parameters(slave: Any, specs: Iterable[tuple[Any, ...]],
+                   defaults: Mapping[str, Any]) -> None:
+    """Register fixed Real parameters ``(name, unit, default, ..., description)``; the build's
+    defaults file overrides the default."""
+    for spec in specs:
+        name, value, desc = spec[0], spec[2], spec[-1]
+        setattr(slave, name, float(defaults.get(name, value)))
+        slave.register_variable(Real(name, causality=Fmi2Causality.parameter,
+                                     variability=Fmi2Variability.fixed, description=desc))
+
+
+class SlaveBasics:
+    """What every drillsim slave does the same way (mix in before ``Fmi2Slave``): units in
+    the model description from ``UNITS``, the start time kept in ``_time``."""
+
+    UNITS: dict[str, str] = {}
+
+    def to_xml(self, model_options: dict[str, str] | None = None):
+        return finish_model_description(super().to_xml(model_options or {}),  # type: ignore[misc]
+                                        self.UNITS)
+
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        self._time = float(start_time)
 
 
 # --------------------------------------------------------------------------- the package

@@ -67,7 +67,7 @@ PARAMETERS = (
 )
 
 
-class DrillString(Fmi2Slave):
+class DrillString(common.SlaveBasics, Fmi2Slave):
     author = "drillsim"
     description = ("First-principles drill-string model (axial + torsional FE, stick/slip "
                    "friction, bit-rock interaction, mud motor, MWD tool-face telemetry)")
@@ -92,16 +92,8 @@ class DrillString(Fmi2Slave):
         self._failure: str | None = None
         self._time = 0.0
 
-        for name, _, desc in INPUTS:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous,
-                                        description=desc))
-        for name, _, desc in OUTPUTS:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.exact, description=desc))
+        common.add_inputs(self, INPUTS)
+        common.add_outputs(self, OUTPUTS)
         for name, desc in BOOLEAN_OUTPUTS:
             setattr(self, name, False)
             self.register_variable(Boolean(name, causality=Fmi2Causality.output,
@@ -121,14 +113,7 @@ class DrillString(Fmi2Slave):
                 description=desc + " (if not set: the case file's value)",
                 setter=self._params.setter(self, name)))
 
-    def to_xml(self, model_options: dict[str, str] | None = None):
-        return common.finish_model_description(super().to_xml(model_options or {}), self.UNITS)
-
     # ------------------------------------------------------------------ initialization
-    def setup_experiment(self, start_time: float, stop_time: float | None = None,
-                         tolerance: float | None = None) -> None:
-        self._time = float(start_time)
-
     def exit_initialization_mode(self) -> None:
         common.initialize(self, "DrillString", self._initialize)
 
