@@ -15,7 +15,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import DrillsimError, SimulationError
+from .errors import DrillsimError
 
 UNITS = ("Units: times s, speeds rpm, depths ft (bit depth = measured depth of the bit), angles "
          "deg, torques ft·lbf; set values in the case file's units (named in each key).")
@@ -215,23 +215,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_study)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="drillsim", description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    register(sub)
-    return ap
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except (DrillsimError, SimulationError) as exc:
-        print(f"drillsim: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("drillsim: interrupted", file=sys.stderr)
-        return 130
+    """The drillsim command line (these commands are part of it)."""
+    from .cli import main as drillsim_main
+
+    return drillsim_main(argv)
 
 
 if __name__ == "__main__":
