@@ -133,7 +133,11 @@ def _check_value(key: Key, value: Any, source: str, where: str) -> Any:
         raise DrillsimError(f"expected {_kind_name(key.kind)}, got {type(value).__name__} "
                             f"{value!r}", source, where)
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        if not math.isfinite(value):
+        try:
+            finite = math.isfinite(value)
+        except OverflowError:  # a TOML integer beyond the float range
+            raise DrillsimError("must be finite: integer too large", source, where) from None
+        if not finite:
             raise DrillsimError(f"must be finite, got {value}", source, where)
         if key.lo is not None and (value < key.lo or (key.lo_open and value == key.lo)):
             op = ">" if key.lo_open else ">="
@@ -221,8 +225,9 @@ def load_case(name: str | Path) -> Case:
         raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except tomllib.TOMLDecodeError as exc:
         raise DrillsimError(f"not valid TOML ({exc})", str(path)) from None
-    except UnicodeDecodeError:
-        raise DrillsimError("not UTF-8 text", str(path)) from None
+    except UnicodeDecodeError as exc:
+        line = exc.object[:exc.start].count(b"\n") + 1
+        raise DrillsimError(f"not UTF-8 text ({exc.reason})", str(path), f"line {line}") from None
     return parse_case(raw, str(path), path.parent)
 
 

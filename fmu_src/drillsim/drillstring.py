@@ -100,28 +100,61 @@ def make_component(
         raise DrillsimError(f"contact_in must be finite and >= 0, got {contact_in}", source, where)
     if joints is not None and joints < 0:
         raise DrillsimError(f"joints must be >= 0, got {joints}", source, where)
-    return Component(kind, length_ft * FT, od_in * IN, id_in * IN, contact_in * IN, joints)
+    comp = Component(kind, length_ft * FT, od_in * IN, id_in * IN, contact_in * IN, joints)
+    try:
+        area, polar = comp.area_m2, comp.polar_moment_m4
+    except OverflowError:
+        area = polar = math.inf
+    if not (math.isfinite(area) and math.isfinite(polar) and math.isfinite(comp.length_m)):
+        raise DrillsimError(f"od_in {od_in:g} / length_ft {length_ft:g} too large: "
+                            "the cross-section is not finite", source, where)
+    if area <= 0 or polar <= 0:
+        raise DrillsimError(f"od_in {od_in:g} and id_in {id_in:g} leave no steel "
+                            "cross-section (zero area)", source, where)
+    return comp
+
+
+def _joints(text: str, source: str, where: str) -> int:
+    value = _number(text, source, where, "joints")
+    if not value.is_integer():
+        raise DrillsimError(f"joints must be a whole number, got {text.strip()!r}", source, where)
+    return int(value)
 
 
 def load_string_csv(path: Path) -> list[Component]:
-    """Read components (top to bottom) from a CSV; errors name the file, line and rule."""
+    """Read components (top to bottom) from a CSV; errors name the file, line and rule.
+
+    UTF-8 (a BOM is fine), ``,`` separated (a semicolon-separated file is rejected), ``#``
+    comments and blank lines skipped, extra columns ignored, repeated column names rejected.
+    """
     source = str(path)
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise DrillsimError(f"not UTF-8 text ({exc.reason})", source) from None
+        line = exc.object[:exc.start].count(b"\n") + 1
+        raise DrillsimError(f"not UTF-8 text ({exc.reason}; save the file as UTF-8)", source,
+                            f"line {line}") from None
     except OSError as exc:
         raise DrillsimError(f"cannot read file ({exc.strerror})", source) from None
+    if "\x00" in text:
+        raise DrillsimError("not UTF-8 text (contains NUL characters: UTF-16? save it as UTF-8)",
+                            source, f"line {text[:text.index(chr(0))].count(chr(10)) + 1}")
     lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
              if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
         raise DrillsimError("no header and no components", source)
     header_no, header_line = lines[0]
     header = [h.strip().lower() for h in next(csv.reader(io.StringIO(header_line)))]
+    if len(header) == 1 and ";" in header[0]:
+        raise DrillsimError("semicolon-separated header: string files must use ',' as the "
+                            "separator and '.' as the decimal mark", source, f"line {header_no}")
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise DrillsimError(f"missing column(s) {', '.join(missing)} (header: {header_line!r})",
                             source, f"line {header_no}")
+    dup = sorted({h for h in header if h and header.count(h) > 1})
+    if dup:
+        raise DrillsimError(f"duplicate column(s) {', '.join(dup)}", source, f"line {header_no}")
     col = {name: header.index(name) for name in header}
     components: list[Component] = []
     for no, line in lines[1:]:
@@ -135,7 +168,7 @@ def load_string_csv(path: Path) -> list[Component]:
         contact_text = cells[col["contact_in"]].strip()
         joints = None
         if "joints" in col and cells[col["joints"]].strip():
-            joints = int(_number(cells[col["joints"]], source, where, "joints"))
+            joints = _joints(cells[col["joints"]], source, where)
         components.append(make_component(
             cells[col["component"]],
             _number(cells[col["length_ft"]], source, where, "length_ft"),

@@ -134,6 +134,21 @@ class Model:
         return f
 
 
+def _finite_number(x: object) -> bool:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # TOML integer beyond the float range
+        return False
+
+
+def _inline_number(x: object, source: str, where: str) -> float:
+    if not _finite_number(x):
+        raise DrillsimError(f"must be a finite number, got {x!r}", source, where)
+    return float(x)  # type: ignore[arg-type]
+
+
 def _components(case: Case) -> list[ds.Component]:
     spec = case.value("string", "components")
     if isinstance(spec, str):
@@ -146,18 +161,21 @@ def _components(case: Case) -> list[ds.Component]:
         unknown = set(row) - {"component", "length_ft", "od_in", "id_in", "contact_in", "joints"}
         if unknown:
             raise DrillsimError(f"unknown key(s) {', '.join(sorted(unknown))}", case.source, where)
-        try:
-            comps.append(ds.make_component(
-                str(row["component"]), float(row["length_ft"]), float(row["od_in"]),
-                float(row.get("id_in", 0.0)),
-                None if row.get("contact_in") is None else float(row["contact_in"]),
-                None if row.get("joints") is None else int(row["joints"]), case.source, where))
-        except KeyError as exc:
-            raise DrillsimError(f"missing key {exc.args[0]}", case.source, where) from None
-        except DrillsimError:
-            raise
-        except (TypeError, ValueError):
-            raise DrillsimError("values must be numbers", case.source, where) from None
+        missing = [k for k in ("component", "length_ft", "od_in") if k not in row]
+        if missing:
+            raise DrillsimError(f"missing key {missing[0]}", case.source, where)
+        if not isinstance(row["component"], str):
+            raise DrillsimError("component must be a string", case.source, where)
+        num = {k: _inline_number(row[k], case.source, f"{where}.{k}")
+               for k in ("length_ft", "od_in", "id_in", "contact_in", "joints")
+               if row.get(k) is not None}
+        joints = num.get("joints")
+        if joints is not None and not joints.is_integer():
+            raise DrillsimError(f"must be a whole number, got {row['joints']!r}", case.source,
+                                f"{where}.joints")
+        comps.append(ds.make_component(
+            row["component"], num["length_ft"], num["od_in"], num.get("id_in", 0.0),
+            num.get("contact_in"), None if joints is None else int(joints), case.source, where))
     ds.check_string(comps, case.source)
     return comps
 
@@ -187,14 +205,24 @@ def build_model(case: Case) -> Model:
                             "fluid.mud_weight_ppg")
     length = mesh.elem_length_m
     area, polar = mesh.elem_area_m2, mesh.elem_polar_m4
-    ka = e_mod * area / length
-    kt = g_mod * polar / length
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # checked below
+        ka = e_mod * area / length
+        kt = g_mod * polar / length
     mass_a = rho * area * length
     inertia_t = rho * polar * length
     if v["string"]["include_internal_mud_mass"]:
         inner_area = math.pi / 4 * mesh.elem_id_m**2
         mass_a = mass_a + rho_mud * inner_area * length
         inertia_t = inertia_t + rho_mud * math.pi / 32 * mesh.elem_id_m**4 * length
+    ok = (np.isfinite(ka) & np.isfinite(kt) & np.isfinite(mass_a) & np.isfinite(inertia_t)
+          & (ka > 0) & (kt > 0) & (mass_a > 0) & (inertia_t > 0))
+    if not ok.all():
+        ci = int(mesh.elem_component[np.flatnonzero(~ok)[0]])
+        c = mesh.components[ci]
+        raise DrillsimError(f"component {ci + 1} ({c.kind}, {c.length_m / FT:.6g} ft, OD "
+                            f"{c.od_m / IN:.6g} in) gives a zero or non-finite element "
+                            "stiffness or mass: length or diameters out of range", src,
+                            "string.components")
     stiff_a, mass_ax = assemble(ka, mass_a)
     stiff_t, mass_to = assemble(kt, inertia_t)
     block_mass = v["rig"]["block_weight_lbf"] * LBF / G
@@ -207,7 +235,7 @@ def build_model(case: Case) -> Model:
     for i, row in enumerate(v["friction"]["intervals"]):
         where = f"friction.intervals[{i}]"
         if (not isinstance(row, list) or len(row) != 3
-                or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in row)):
+                or not all(_finite_number(x) for x in row)):
             raise DrillsimError("must be [top_md_ft, bottom_md_ft, mu]", src, where)
         top, bottom, mu = row
         if not bottom > top or not 0 <= mu <= 2:

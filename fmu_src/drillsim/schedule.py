@@ -127,7 +127,11 @@ class Schedule:
     def _check_value(col: str, value: object, source: str | None, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise DrillsimError(f"{col} = {value!r} is not a number", source, where)
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            raise DrillsimError(f"{col} is out of range (integer too large)", source,
+                                where) from None
         if math.isnan(v) and col == "tool_face_deg":
             return v
         if not math.isfinite(v):
@@ -162,6 +166,11 @@ class Schedule:
             text = p.read_text(encoding="utf-8")
         except OSError as exc:
             raise DrillsimError(f"cannot read schedule: {exc.strerror}", str(p)) from exc
+        except UnicodeDecodeError as exc:
+            line = exc.object[: exc.start].count(b"\n") + 1
+            raise DrillsimError(
+                f"not UTF-8 text ({exc.reason})", str(p), f"line {line}"
+            ) from None
         columns: list[str] | None = None
         rows: list[list[float]] = []
         labels: list[str] = []

@@ -147,10 +147,29 @@ class Trajectory:
                 where=f"MD {md[k]:.6g}-{md[k + 1]:.6g} m",
             )
         rf = ratio_factor(gamma)
-        steps = (0.5 * dmd * rf)[:, None] * (tangent[:-1] + tangent[1:])
-        pos = np.empty((md.size, 3))
-        pos[0] = (0.0, 0.0, md[0])
-        pos[1:] = pos[0] + np.cumsum(steps, axis=0)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            steps = (0.5 * dmd * rf)[:, None] * (tangent[:-1] + tangent[1:])
+            pos = np.empty((md.size, 3))
+            pos[0] = (0.0, 0.0, md[0])
+            pos[1:] = pos[0] + np.cumsum(steps, axis=0)
+            dls_100ft = (gamma / DEG) * 100.0 / (dmd / FT)
+            dls_30m = (gamma / DEG) * 30.0 / dmd
+        bad = np.flatnonzero(~(np.isfinite(dls_100ft) & np.isfinite(dls_30m)))
+        if bad.size:
+            k = int(bad[0])
+            raise DrillsimError(
+                f"stations too close together for their dogleg ({dmd[k]:.6g} m apart): "
+                "the dogleg severity is not finite",
+                source=self.source,
+                where=f"station {k + 2}",
+            )
+        bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
+        if bad.size:
+            raise DrillsimError(
+                "MD too large: the well positions are not finite",
+                source=self.source,
+                where=f"station {int(bad[0]) + 1}",
+            )
 
         self.md_m: FloatArray = md
         self.inc_rad: FloatArray = inc
@@ -159,8 +178,8 @@ class Trajectory:
         self.pos_m: FloatArray = pos
         self.dogleg_rad: FloatArray = gamma
         self.rf: FloatArray = rf
-        self.dls_deg_per_100ft: FloatArray = (gamma / DEG) * 100.0 / (dmd / FT)
-        self.dls_deg_per_30m: FloatArray = (gamma / DEG) * 30.0 / dmd
+        self.dls_deg_per_100ft: FloatArray = dls_100ft
+        self.dls_deg_per_30m: FloatArray = dls_30m
         self._dmd = dmd
         self._sin_gamma = np.sin(gamma)
         for arr in (md, inc, azi, tangent, pos, gamma, rf, dmd):
@@ -271,8 +290,9 @@ def load_survey(
 
     ``name_or_path`` is a path or a bundled survey name (see resources.resolve). ``#`` comment
     lines and blank lines may appear anywhere; a UTF-8 BOM, surrounding whitespace and extra
-    columns are tolerated. Each broken rule raises DrillsimError naming the file and line; an
-    exact duplicate station is dropped with a SurveyWarning.
+    columns are tolerated. The separator must be ``,`` (a semicolon-separated file is rejected,
+    not guessed) and the text UTF-8. Each broken rule raises DrillsimError naming the file and
+    line; an exact duplicate station is dropped with a SurveyWarning.
     """
     rel = Path(relative_to) if relative_to is not None else None
     path = resolve(name_or_path, "survey", rel)
@@ -280,9 +300,37 @@ def load_survey(
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise DrillsimError(f"not UTF-8 text ({exc.reason})", source=source) from None
+        line = exc.object[: exc.start].count(b"\n") + 1
+        raise DrillsimError(
+            f"not UTF-8 text ({exc.reason}; save the file as UTF-8)",
+            source=source,
+            where=f"line {line}",
+        ) from None
+    _check_text(text, source)
     md, inc, azi = _parse_survey(text, source)
     return Trajectory(md, inc, azi, source=source)
+
+
+def _check_text(text: str, source: str) -> None:
+    """Reject text that is not a comma-separated UTF-8 CSV (UTF-16 without a BOM, ``;``)."""
+    if "\x00" in text:
+        line = text[: text.index("\x00")].count("\n") + 1
+        raise DrillsimError(
+            "not UTF-8 text (contains NUL characters: UTF-16? save the file as UTF-8)",
+            source=source,
+            where=f"line {line}",
+        )
+
+
+def _header_separator(fields: list[str], source: str, where: str) -> None:
+    """Semicolon-separated files are rejected (a decimal comma would make them ambiguous)."""
+    if len(fields) == 1 and ";" in fields[0]:
+        raise DrillsimError(
+            "semicolon-separated header: survey files must use ',' as the separator "
+            "and '.' as the decimal mark",
+            source=source,
+            where=where,
+        )
 
 
 def _wrap_deg(a: float) -> float:
@@ -306,6 +354,7 @@ def _parse_survey(text: str, source: str) -> tuple[FloatArray, FloatArray, Float
         last_line = lineno
         fields = [f.strip() for f in next(csv.reader([line]))]
         if cols is None:
+            _header_separator(fields, source, where)
             cols, md_name = _header_columns(fields, source, where)
             unit, scale = _MD_COLUMNS[md_name]
             continue
@@ -348,6 +397,13 @@ def _parse_survey(text: str, source: str) -> tuple[FloatArray, FloatArray, Float
                     source=source,
                     where=where,
                 )
+        if rows and md_raw * scale <= rows[-1][0]:
+            raise DrillsimError(
+                f"stations too close: MD {fields[cols[md_name]]} {unit} is not above the "
+                f"previous station (line {prev[3] if prev else '?'}) once converted to metres",
+                source=source,
+                where=where,
+            )
         rows.append((md_raw * scale, inc_raw * DEG, azi_w * DEG))
         prev = (md_raw, inc_raw, azi_w, lineno)
 
