@@ -17,8 +17,6 @@ from typing import Any
 
 import drillsim_fmu_common as common
 from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
-from pythonfmu.variables import Real
 
 INPUTS = (
     ("block_velocity_setpoint", "m/s", "block velocity set point, positive downward"),
@@ -53,9 +51,7 @@ class HoistPI(common.SlaveBasics, Fmi2Slave):
         common.add_inputs(self, INPUTS)
         common.add_parameters(self, PARAMETERS, defaults)
         self.hook_load = float(self.hook_load_bias)
-        self.register_variable(Real(OUTPUT[0], causality=Fmi2Causality.output,
-                                    variability=Fmi2Variability.continuous,
-                                    initial=Fmi2Initial.exact, description=OUTPUT[2]))
+        common.add_outputs(self, [OUTPUT])  # keeps the value set just above
 
     def exit_initialization_mode(self) -> None:
         common.initialize(self, "HoistPI", self._initialize)

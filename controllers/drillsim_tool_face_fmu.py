@@ -19,7 +19,7 @@ from typing import Any
 import drillsim_fmu_common as common
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
-from pythonfmu.variables import Boolean, Integer, Real
+from pythonfmu.variables import Boolean, Integer
 
 _RPM = 0.10471975511965977  # rad/s per rpm (SI default values below only)
 
@@ -76,9 +76,7 @@ class ToolFaceController(common.SlaveBasics, Fmi2Slave):
                                        variability=Fmi2Variability.fixed,
                                        description="corrective moves after a move, at most"))
         self.top_drive_speed_setpoint = 0.0
-        self.register_variable(Real(OUTPUT[0], causality=Fmi2Causality.output,
-                                    variability=Fmi2Variability.continuous,
-                                    initial=Fmi2Initial.exact, description=OUTPUT[2]))
+        common.add_outputs(self, [OUTPUT])  # keeps the value set just above
         self.moving = False
         self.register_variable(Boolean("moving", causality=Fmi2Causality.output,
                                        variability=Fmi2Variability.discrete,

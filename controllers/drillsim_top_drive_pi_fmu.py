@@ -17,8 +17,6 @@ from typing import Any
 
 import drillsim_fmu_common as common
 from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
-from pythonfmu.variables import Real
 
 INPUTS = (
     ("top_drive_speed_setpoint", "rad/s", "top-drive speed set point (clockwise +)"),
@@ -52,9 +50,7 @@ class TopDrivePI(common.SlaveBasics, Fmi2Slave):
         common.add_inputs(self, INPUTS)
         common.add_parameters(self, PARAMETERS, defaults)
         self.top_drive_torque = 0.0
-        self.register_variable(Real(OUTPUT[0], causality=Fmi2Causality.output,
-                                    variability=Fmi2Variability.continuous,
-                                    initial=Fmi2Initial.exact, description=OUTPUT[2]))
+        common.add_outputs(self, [OUTPUT])  # keeps the value set just above
 
     def exit_initialization_mode(self) -> None:
         common.initialize(self, "TopDrivePI", self._initialize)
