@@ -61,7 +61,13 @@ def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any
     tn = tune_rig(sim.model, sim.static_hook_load_n)
     mwd = case.values["mwd"]
     ctl = case.values["controllers"]
-    tool_face: dict[str, Any] = {"mwd_latency": mwd["latency_s"]}
+    tool_face: dict[str, Any] = {"mwd_latency": mwd["latency_s"],
+                                 "mwd_update_period": mwd["update_period_s"],
+                                 "plant_gain": ctl["tool_face_plant_gain"],
+                                 "phase_margin": ctl["tool_face_phase_margin_deg"]}
+    for key, name in (("tool_face_gain", "gain"), ("tool_face_settle_factor", "settle_factor")):
+        if ctl[key] is not None:
+            tool_face[name] = ctl[key]
     if ctl["tool_face_dead_time_s"] is not None:
         tool_face["dead_time"] = ctl["tool_face_dead_time_s"]
     if ctl["tool_face_time_constant_s"] is not None:

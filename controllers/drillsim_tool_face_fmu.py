@@ -9,7 +9,11 @@ A new MWD sample is recognised by a change of value (the controller has no separ
 "new sample" port). The output starts at 0: the first doStep is the first decision, so
 placeholder inputs of a master during initialization are not taken for an MWD sample.
 Parameters are SI (speeds rad/s, angles deg as the tool face); see the class docstring of
-``drillsim.control.ToolFaceController`` for their meaning.
+``drillsim.control.ToolFaceController`` for their meaning. At initialization the gain and
+the wait are designed from the FOPDT model (``plant_gain``, ``dead_time``,
+``time_constant``), the MWD timing and ``phase_margin`` by
+``drillsim.toolface_design.design_tool_face``; ``gain`` / ``settle_factor`` left at 0 take
+the designed values (and read back as them), a positive value overrides the design.
 """
 
 from __future__ import annotations
@@ -34,7 +38,13 @@ OUTPUT = ("top_drive_speed_setpoint", "rad/s", "top-drive speed set point for th
 PARAMETERS = (
     ("dead_time", "s", 2.0, "dead_time_s", 1.0, "dead time from top drive to tool face"),
     ("time_constant", "s", 8.0, "time_constant_s", 1.0, "time constant top drive -> tool face"),
-    ("gain", "1", 0.8, "gain", 1.0, "fraction of the tool-face error turned per move, (0, 1]"),
+    ("plant_gain", "1", 1.0, "plant_gain", 1.0,
+     "tool-face deg per deg of top-drive turn once settled (K of the FOPDT model)"),
+    ("phase_margin", "deg", 60.0, "phase_margin_deg", 1.0,
+     "phase margin the gain and wait are designed for"),
+    ("mwd_update_period", "s", 20.0, "mwd_period_s", 1.0, "MWD tool-face update period"),
+    ("gain", "1", 0.0, "gain", 1.0,
+     "fraction of the tool-face error turned per move, (0, 10]; 0: designed"),
     ("deadband", "deg", 5.0, "deadband_deg", 1.0, "tool-face error left alone"),
     ("max_speed", "rad/s", 10 * _RPM, "max_speed_rpm", _RPM, "top-drive speed limit of a move"),
     ("acceleration", "rad/s2", 10 * _RPM, "acceleration_rpm_per_s", _RPM,
@@ -45,8 +55,8 @@ PARAMETERS = (
     ("settled_speed", "rad/s", 0.1 * _RPM, "settled_speed_rpm", _RPM,
      "top-drive speed below which it counts as stopped"),
     ("move_timeout", "s", 60.0, "move_timeout_s", 1.0, "a move is abandoned after this long"),
-    ("settle_factor", "1", 3.0, "settle_factor", 1.0,
-     "wait dead_time + settle_factor * time_constant after a move"),
+    ("settle_factor", "1", 0.0, "settle_factor", 1.0,
+     "wait dead_time + settle_factor * time_constant after a move; 0: designed"),
     ("mwd_latency", "s", 5.0, "mwd_latency_s", 1.0, "MWD latency (sample time = arrival - it)"),
 )
 STATE_VALUES = tuple(n for n, _, _ in INPUTS) + (OUTPUT[0], "moving")
@@ -90,12 +100,23 @@ class ToolFaceController(common.SlaveBasics, Fmi2Slave):
         from drillsim.control import ToolFaceController as Law
 
         self._ctrl = None
+        from drillsim.toolface_design import FopdtPlant, design_tool_face, override_design
+
         kwargs = {key: float(getattr(self, name)) / factor
                   for name, _, _, key, factor, _ in PARAMETERS}
-        dead_time, time_constant = kwargs.pop("dead_time_s"), kwargs.pop("time_constant_s")
         try:
-            ctrl = Law(dead_time, time_constant, max_corrections=int(self.max_corrections),
-                       **kwargs)
+            plant = FopdtPlant(kwargs.pop("dead_time_s"), kwargs.pop("time_constant_s"),
+                               kwargs.pop("plant_gain"))
+            design = design_tool_face(plant, mwd_period_s=kwargs.pop("mwd_period_s"),
+                                      mwd_latency_s=kwargs["mwd_latency_s"],
+                                      phase_margin_deg=kwargs.pop("phase_margin_deg"))
+            gain, factor = kwargs.pop("gain"), kwargs.pop("settle_factor")
+            if gain > 0.0 or factor > 0.0:  # set by hand (0: as designed)
+                design = override_design(design, gain=gain if gain > 0.0 else None,
+                                         settle_factor=factor if factor > 0.0 else None)
+            law = {**design.controller_kwargs(), **kwargs}
+            ctrl = Law(max_corrections=int(self.max_corrections), **law)
+            self.gain, self.settle_factor = design.gain, design.settle_factor
         except ValueError as exc:
             raise common.FmuError(f"parameters: {exc} (FMU parameters are SI: speeds in rad/s; "
                                   "the message may use the law's rpm/deg keyword)") from None

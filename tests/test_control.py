@@ -448,7 +448,7 @@ def test_tool_face_nan_setpoint_and_state():
     assert ctl.step(math.nan, 10.0, 0.0, 0.1) == 0.0 and not ctl.moving
     assert ctl.get_state()["settle_time"] > ctl.get_state()["clock"]
     with pytest.raises(DrillsimError):
-        ToolFaceController(1.0, 1.0, gain=1.5)
+        ToolFaceController(1.0, 1.0, gain=10.5)
     with pytest.raises(DrillsimError):
         ToolFaceController(-1.0, 1.0)
     with pytest.raises(DrillsimError):

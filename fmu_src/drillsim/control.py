@@ -356,6 +356,7 @@ _PROFILE = 1.0  # commanding the speed profile
 _SETTLE = 2.0  # command 0, waiting for the top drive to stop, correcting if short
 
 _STILL_TIME_S = 0.5  # the top drive counts as stopped after this long below settled speed
+MAX_TOOL_FACE_GAIN = 10.0  # largest tool-face gain (fraction of the error turned per move)
 
 
 class ToolFaceController:
@@ -386,9 +387,13 @@ class ToolFaceController:
     A NaN set point disables control (output 0, any move abandoned); a NaN MWD value means
     "no sample yet". Output is 0 whenever no move is under way.
 
-    ``gain`` ≤ 1: with one move per trusted sample the error shrinks by 1 − gain·K per
-    sample for a plant steady-state gain K, so the loop converges for 0 < gain·K < 2; the
-    default 0.8 tolerates K up to 2.5 and is within 4 % of a step after two moves at K = 1.
+    ``gain`` in (0, 10]: with one move per trusted, settled sample the error shrinks by
+    1 − gain·K per sample for a plant steady-state gain K (tool-face degrees per degree of
+    top-drive turn), so the loop converges for 0 < gain·K < 2; the default 0.8 tolerates K up
+    to 2.5 and is within 4 % of a step after two moves at K = 1. A plant with K < 1 (friction
+    traps part of each move while sliding) needs gain > 1. :func:`drillsim.toolface_design.
+    design_tool_face` picks ``gain`` and ``settle_factor`` from (K, T_d, τ) and the MWD timing
+    for a stated phase margin.
 
     Limitation: with value-change detection a new sample repeating the previous value
     exactly is missed; pass ``new_sample`` from the telemetry when it is available.
@@ -441,8 +446,9 @@ class ToolFaceController:
         self.dead_time_s = nonneg(dead_time_s, "dead_time_s")
         self.time_constant_s = nonneg(time_constant_s, "time_constant_s")
         g = _positive(gain, "gain")
-        if g > 1.0:
-            raise DrillsimError(f"gain must be in (0, 1], got {gain!r}", where="gain")
+        if g > MAX_TOOL_FACE_GAIN:
+            raise DrillsimError(f"gain must be in (0, {MAX_TOOL_FACE_GAIN:g}], got {gain!r}",
+                                where="gain")
         self.gain = g
         self.deadband_deg = nonneg(deadband_deg, "deadband_deg")
         self.max_speed = _positive(max_speed_rpm, "max_speed_rpm") * RPM
