@@ -39,6 +39,8 @@ SLAVES: dict[str, Path] = {
     "TopDrivePI": CONTROLLERS / "drillsim_top_drive_pi_fmu.py",
     "ToolFaceController": CONTROLLERS / "drillsim_tool_face_fmu.py",
     "Schedule": CONTROLLERS / "drillsim_schedule_fmu.py",
+    "TorqueRocking": CONTROLLERS / "drillsim_torque_rocking_fmu.py",
+    "LumpedDrillString": FMU_SRC / "drillsim_lumped_fmu.py",
 }
 FMI_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc", "*.egg-info")
@@ -51,6 +53,7 @@ class BuildError(RuntimeError):
 def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any]]:
     """Default parameters of every FMU for one case (what ``drillsim run`` would use)."""
     from drillsim.case import load_case
+    from drillsim.lumped import fmu_defaults as lumped_fmu_defaults
     from drillsim.runner import case_schedule
     from drillsim.simulator import Simulation
     from drillsim.tuning import tune_rig
@@ -81,6 +84,7 @@ def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any
                        "torque_limit": tn.torque_limit_nm},
         "ToolFaceController": tool_face,
         "Schedule": {"table": case_name},
+        "LumpedDrillString": lumped_fmu_defaults(case_name),
     }
     # 12 significant digits: the start values in modelDescription.xml (16 digits) then read
     # back as exactly the values the FMU uses.

@@ -101,6 +101,10 @@ _BASE_UNITS: dict[str, dict[str, float]] = {
     "s": {"s": 1},
     "N.s/m": {"kg": 1, "s": -1},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N/m": {"kg": 1, "s": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
     "1": {},
 }
 #: Canonical order of <UnitDefinitions>.

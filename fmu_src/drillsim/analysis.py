@@ -346,7 +346,7 @@ class StepRecord:
 def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s: float = 1.0,
                 move_deg: float = 360.0, rotate_s: float = 30.0, hold_s: float = 20.0,
                 max_hold_s: float = 120.0, window_s: float = 5.0, flow_gpm: float = 0.0,
-                wob_lbf: float | None = None) -> StepRecord:
+                wob_lbf: float | None = None, plant: Any = None) -> StepRecord:
     """Simulate one experiment (see the module docstring); returns the recorded signals.
 
     speed: the set point steps to ``rpm`` at ``start_s`` and holds for ``rotate_s``.
@@ -354,6 +354,9 @@ def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s
     record then runs ``hold_s`` and is extended by ``window_s`` at a time (to ``max_hold_s``)
     until the housing is still. ``wob_lbf``: slack off the hook by that much (constant hook
     load = static hook load − WOB) instead of holding the block; needs the bit on bottom.
+    ``plant``: a callable ``plant(case)`` giving the simulation to test instead of the FE
+    ``Simulation`` (duck-typed: ``step``, ``outputs``, ``ut``/``vt``, ``sc``,
+    ``static_hook_load_n``, e.g. ``drillsim.lumped.LumpedSimulation``); same controllers.
     """
     from .runner import ClosedLoop
 
@@ -365,7 +368,7 @@ def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s
     if method == "position" and not (math.isfinite(move_deg) and move_deg > 0):
         raise DrillsimError(f"must be > 0, got {move_deg}", where="move_deg")
     loop = ClosedLoop(case)
-    sim = loop.sim
+    sim = loop.sim if plant is None else plant(case)
     h = loop.control_dt
     omega = rpm * RPM
     flow = flow_gpm * GPM
@@ -510,14 +513,16 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
               move_deg: float | None = None, start_s: float | None = None,
               rotate_s: float = 30.0, hold_s: float = 20.0, max_hold_s: float = 120.0,
               window_s: float = 5.0, speed_window_s: float = 10.0, flow_gpm: float = 0.0,
-              wob_lbf: float | None = None, fit: bool = True) -> StepTestResult:
+              wob_lbf: float | None = None, fit: bool = True, plant: Any = None
+              ) -> StepTestResult:
     """Measure T_d and τ of a case (see the module docstring for every rule).
 
     The speed run always comes first: it gives the string delta torque (analytical τ), the
     steady wind-up twist and, for ``method="speed"``, T_d and τ. For ``method="position"``
     the move defaults to the steady twist plus one turn, rounded up to whole turns (a smaller
     move stays trapped in the string by friction and never reaches the housing deep in a
-    lateral); T_d and τ then come from the housing angle after that move.
+    lateral); T_d and τ then come from the housing angle after that move. ``plant``: see
+    :func:`record_step` (the analytical τ still uses the case's L, G and drill-pipe J).
     """
     if isinstance(case, (str, Path)):
         case = load_case(case)
@@ -538,7 +543,7 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
     length = model.string_length_m
 
     speed = record_step(case, "speed", rpm, start_s=start, rotate_s=rotate_s,
-                        flow_gpm=flow_gpm, wob_lbf=wob_lbf)
+                        flow_gpm=flow_gpm, wob_lbf=wob_lbf, plant=plant)
     omega_cmd = rpm * RPM
     t_on = turn_on_time(speed.time_s, speed.top_drive_speed_rad_s, omega_cmd)
     ident_speed = identify_response(speed.time_s, speed.housing_speed_rad_s, t_on,
@@ -567,7 +572,7 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
             (max(twist, 0.0) / DEG + 360.0) / 360.0 - 1e-9)
         position = record_step(case, "position", rpm, start_s=start, move_deg=move,
                                hold_s=hold_s, max_hold_s=max_hold_s, window_s=window_s,
-                               flow_gpm=flow_gpm, wob_lbf=wob_lbf)
+                               flow_gpm=flow_gpm, wob_lbf=wob_lbf, plant=plant)
         rec = position
         t_on_p = turn_on_time(position.time_s, position.top_drive_speed_rad_s, omega_cmd)
         ident = identify_response(position.time_s, position.housing_angle_rad, t_on_p,

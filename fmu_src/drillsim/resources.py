@@ -7,8 +7,10 @@ from pathlib import Path
 from .errors import DrillsimError
 
 EXAMPLES_DIR = Path(__file__).resolve().parent / "examples"
-KIND_DIRS = {"survey": "surveys", "string": "strings", "case": "cases", "schedule": "cases"}
-KIND_SUFFIX = {"survey": ".csv", "string": ".csv", "case": ".toml", "schedule": ".csv"}
+KIND_DIRS = {"survey": "surveys", "string": "strings", "case": "cases", "schedule": "cases",
+             "rop": "rop"}
+KIND_SUFFIX = {"survey": ".csv", "string": ".csv", "case": ".toml", "schedule": ".csv",
+               "rop": ".csv"}
 
 
 def bundled(kind: str) -> list[Path]:
