@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import kernel as kn
+from ._jit import jit
 from .case import Case
 from .errors import DrillsimError, SimulationError
 from .model import Model, Tridiagonal, model_from
@@ -27,6 +28,34 @@ OUTPUT_NAMES = (
 )
 STATE_ARRAYS = ("ua", "va", "aa", "ut", "vt", "at", "fda", "fdt", "sc", "u_geometry")
 GEOMETRY_REFRESH_M = 0.3  # recompute along-hole geometry after nodes move this far
+#: arrays the kernel changes in one call (restored to go back to the start of a bad step)
+_STEP_ARRAYS = ("ua", "va", "aa", "ut", "vt", "at", "fda", "fdt", "sc", "stick")
+
+# Numerical guards (``Simulation.step`` raises SimulationError at the first bad internal step,
+# leaving the state at the end of the last good one). Thresholds and why:
+#: Runaway energy: over a step with held inputs the string's mechanical energy E (kinetic +
+#: strain + the rock spring's ½WOB²/k_rock) can grow at most by the work W the loads do —
+#: hook −F_h·Δu₀, top drive T·Δθ₀, gravity Σg_i·Δu_i (all constant over the step, so exact
+#: from the end points) and the motor's reactive torque, at most T_stall·|Δθ_bit| (motor
+#: running); damping, friction and cutting only dissipate. A step is a runaway when
+#: E⁺ − E − W > ENERGY_EXCESS_LIMIT · (E + Σ|W_k| + 1 J): energy from nowhere at least as large
+#: as all the energy there was and all the inputs could supply. The balance is exact (Newmark's
+#: average acceleration) for a step that starts in equilibrium with its inputs; inputs that
+#: change at the start of a step (every control interval) add ½·Δu₁·ΔF in its first internal
+#: step. Measured on every bundled case (closed loop): excess ≤ 1e-6 of the scale at the
+#: cases' dt (round-off, 1e-16, for most), up to 0.6 % at 10 ms; a corrupted state or an
+#: unstable integration gives orders of magnitude more.
+ENERGY_EXCESS_LIMIT = 1.0
+#: Elastic limit: axial strain Δu/L or surface shear strain (OD/2)·Δθ/L of any element above
+#: this is beyond what steel carries (S-135 drill pipe yields at 0.45 % axial, 0.68 % shear
+#: strain): the linear-elastic string model no longer applies — absurd inputs (e.g. a hook
+#: load 1000× the string weight) or a corrupt state. Bundled cases stay below 0.13 %.
+STRAIN_LIMIT = 0.01
+#: A time step the case cannot support: this many internal steps in a row whose friction
+#: active set (and bit/motor iteration) did not converge within solver.max_iterations.
+#: Isolated non-converged steps are harmless (the longest run in any bundled case is 3, in
+#: slide_lateral, at 1 ms and at 10 ms); a run this long means the iteration cycles.
+NONCONVERGED_RUN_LIMIT = 25
 
 
 class _Factored:
@@ -42,6 +71,41 @@ class _Factored:
         self.et_ipiv, self.et_cp = np.zeros(n), np.zeros(n)
         kn.factor_tridiagonal(self.ea.diag, self.ea.off, self.ea_ipiv, self.ea_cp)
         kn.factor_tridiagonal(self.et.diag, self.et.off, self.et_ipiv, self.et_cp)
+
+
+@jit
+def _twice_energy(ma_d: np.ndarray, ma_o: np.ndarray, mt_d: np.ndarray, mt_o: np.ndarray,
+                  ka_d: np.ndarray, ka_o: np.ndarray, kt_d: np.ndarray, kt_o: np.ndarray,
+                  ua: np.ndarray, va: np.ndarray, ut: np.ndarray, vt: np.ndarray) -> float:
+    """2 × (kinetic + strain energy) of both families: vᵀMv + uᵀKu (tridiagonal M, K)."""
+    s = 0.0
+    n = ua.size
+    for i in range(n):
+        s += (ma_d[i] * va[i] * va[i] + mt_d[i] * vt[i] * vt[i] + ka_d[i] * ua[i] * ua[i]
+              + kt_d[i] * ut[i] * ut[i])
+    for i in range(n - 1):
+        s += 2.0 * (ma_o[i] * va[i] * va[i + 1] + mt_o[i] * vt[i] * vt[i + 1]
+                    + ka_o[i] * ua[i] * ua[i + 1] + kt_o[i] * ut[i] * ut[i + 1])
+    return s
+
+
+@jit
+def _largest_difference(x: np.ndarray, factor: np.ndarray) -> tuple[float, int]:
+    """max_e |x[e+1] − x[e]|·factor[e] and its element (strain from nodal displacements)."""
+    best, at = 0.0, 0
+    for e in range(x.size - 1):
+        v = abs(x[e + 1] - x[e]) * factor[e]
+        if not v <= best:  # a NaN wins too
+            best, at = v, e
+    return best, at
+
+
+@jit
+def _copy_rows(buf: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray,
+               e: np.ndarray, f: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
+    for i in range(a.size):
+        buf[0, i], buf[1, i], buf[2, i], buf[3, i] = a[i], b[i], c[i], d[i]
+        buf[4, i], buf[5, i], buf[6, i], buf[7, i] = e[i], f[i], g[i], h[i]
 
 
 class Simulation:
@@ -69,6 +133,11 @@ class Simulation:
         self.stick = np.ones(n, dtype=np.int8)
         self.fda, self.fdt = np.zeros(n), np.zeros(n)
         self.sc = np.zeros(kn.N_SCALARS)
+        mesh = m.mesh
+        self._inv_len = 1.0 / mesh.elem_length_m
+        self._shear_per_twist = 0.5 * mesh.elem_od_m / mesh.elem_length_m
+        self.nc_run = 0  # non-converged internal steps in a row, up to now
+        self._snap_buf = np.empty((8, self.n))
         self._static_equilibrium()
         self._fill_params()
 
@@ -154,12 +223,30 @@ class Simulation:
         if not (duration > 0 and math.isfinite(duration)):
             raise DrillsimError(f"step duration must be > 0, got {duration_s}", where="duration")
         n_steps = max(1, math.ceil(duration / self.dt - 1e-9))
-        fac = self._factors(duration / n_steps)
+        dt = duration / n_steps
         motor = self.model.motor
         no_load = motor.speed_per_flow * pump_flow_m3_s if motor is not None else 0.0
+        loads = (float(hook_load_n), float(top_drive_torque_nm), no_load)
         self._refresh_geometry()
-        status = kn.advance(
-            n_steps, fac.co, self.par, float(hook_load_n), float(top_drive_torque_nm), no_load,
+        start = self._snapshot(self._snap_buf)
+        nonconv = self.sc[kn.S_NONCONV]
+        status = self._advance(n_steps, dt, loads)
+        fresh = int(self.sc[kn.S_NONCONV] - nonconv)
+        if status == 0 and self._check(start, loads, dt * n_steps) is None:
+            if fresh == 0:
+                self.nc_run = 0
+                return self.outputs()
+            if fresh == n_steps and self.nc_run + n_steps < NONCONVERGED_RUN_LIMIT:
+                self.nc_run += n_steps
+                return self.outputs()
+        self._replay(start, n_steps, dt, loads)  # raises at the first bad internal step
+        return self.outputs()
+
+    # ------------------------------------------------------------------ guards
+    def _advance(self, n_steps: int, dt: float, loads: tuple[float, float, float]) -> int:
+        fac = self._factors(dt)
+        return kn.advance(
+            n_steps, fac.co, self.par, loads[0], loads[1], loads[2],
             self.model.ka_elem, self.mass_a.diag, self.mass_a.off, self.damp_a.diag,
             self.damp_a.off, fac.ea.diag, fac.ea.off, fac.ea_ipiv, fac.ea_cp,
             self.mass_t.diag, self.mass_t.off, self.damp_t.diag, self.damp_t.off,
@@ -167,10 +254,124 @@ class Simulation:
             self.grav, self.d_azi, self.d_inc, self.sin_inc, self.weight, self.mu_k, self.mu_s,
             self.radius, self.ua, self.va, self.aa, self.ut, self.vt, self.at, self.stick,
             self.fda, self.fdt, self.sc, self.wk)
-        if status != 0:
-            raise SimulationError(f"non-finite state at t = {self.time:.6f} s (inputs: hook "
-                                  f"{hook_load_n} N, torque {top_drive_torque_nm} N·m)")
-        return self.outputs()
+
+    def _snapshot(self, buf: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+        """The arrays one kernel call changes (``buf``: 8×n array to reuse for the floats)."""
+        if buf is None:
+            buf = np.empty((8, self.n))
+        _copy_rows(buf, self.ua, self.va, self.aa, self.ut, self.vt, self.at, self.fda,
+                   self.fdt)
+        return (*buf, self.sc.copy(), self.stick.copy())
+
+    def _restore(self, snap: tuple[np.ndarray, ...]) -> None:
+        for name, arr in zip(_STEP_ARRAYS, snap, strict=True):
+            getattr(self, name)[:] = arr
+
+    def _mechanical_energy(self, ua: np.ndarray, va: np.ndarray, ut: np.ndarray,
+                           vt: np.ndarray, wob: float) -> float:
+        """Kinetic + strain energy of both families + the rock spring's ½WOB²/k_rock (J)."""
+        ma, mt, ka, kt = self.mass_a, self.mass_t, self.stiff_a, self.stiff_t
+        twice = _twice_energy(ma.diag, ma.off, mt.diag, mt.off, ka.diag, ka.off, kt.diag,
+                              kt.off, ua, va, ut, vt)
+        return 0.5 * twice + 0.5 * wob * wob / self.model.rock_stiffness_n_m
+
+    def _check(self, start: tuple[np.ndarray, ...], loads: tuple[float, float, float],
+               duration: float) -> str | None:
+        """Why the step from the state ``start`` to now is bad (energy or strain), or None."""
+        ua0, va0, _, ut0, vt0 = start[:5]
+        sc0 = start[8]
+        e0 = self._mechanical_energy(ua0, va0, ut0, vt0, float(sc0[kn.S_WOB]))
+        e1 = self._mechanical_energy(self.ua, self.va, self.ut, self.vt, float(self.sc[kn.S_WOB]))
+        work = [-loads[0] * float(self.ua[0] - ua0[0]), loads[1] * float(self.ut[0] - ut0[0]),
+                float(self.grav @ self.ua - self.grav @ ua0)]
+        motor = self.model.motor
+        if motor is not None and loads[2] > 0.0:
+            work.append(motor.torque_per_pa * motor.stall_pa * abs(float(self.ut[-1] - ut0[-1])))
+        excess = e1 - e0 - sum(work)
+        scale = e0 + sum(abs(w) for w in work) + 1.0
+        if not excess <= ENERGY_EXCESS_LIMIT * scale:
+            return (f"runaway energy: the string's energy went from {e0:.6g} J to {e1:.6g} J "
+                    f"in {duration:.6g} s, {excess:.6g} J more than the inputs could supply "
+                    f"({sum(work):.6g} J; limit {ENERGY_EXCESS_LIMIT:g} x {scale:.6g} J)")
+        for name, x, factor in (("axial strain", self.ua, self._inv_len),
+                                ("shear strain", self.ut, self._shear_per_twist)):
+            strain, e = _largest_difference(x, factor)
+            if not strain <= STRAIN_LIMIT:
+                md = float(self.md_ref[e] + self.ua[e])
+                return (f"{name} {strain:.4g} in element {e} (top at {md:.1f} m MD) is "
+                        f"beyond the elastic limit {STRAIN_LIMIT:g} of the string model")
+        return None
+
+    def _replay(self, start: tuple[np.ndarray, ...], n_steps: int, dt: float,
+                loads: tuple[float, float, float]) -> None:
+        """Redo a step one internal step at a time from ``start`` to find the first bad one;
+        raise SimulationError there, with the state at the end of the last good step."""
+        self._restore(start)
+        run = self.nc_run
+        inputs = (f"inputs: hook {loads[0]:.6g} N, torque {loads[1]:.6g} N·m, motor no-load "
+                  f"speed {loads[2]:.6g} rad/s")
+        for k in range(n_steps):
+            before = self._snapshot()
+            t0, run0 = self.time, run
+            nonconv = self.sc[kn.S_NONCONV]
+            status = self._advance(1, dt, loads)
+            reason = "non-finite state" if status != 0 else self._check(before, loads, dt)
+            if reason is None and self.sc[kn.S_NONCONV] > nonconv:
+                run += 1
+                if run >= NONCONVERGED_RUN_LIMIT:
+                    self._restore(before)
+                    reason = self._unsupported_step(dt, loads)
+            elif reason is None:
+                run = 0
+            if reason is not None:
+                self._restore(before)
+                self.nc_run = run0
+                raise SimulationError(f"internal step {k + 1} of {n_steps} from t = {t0:.6f} s "
+                                      f"(dt = {dt:.3g} s): {reason} ({inputs})")
+        self.nc_run = run
+        reason = self._check(start, loads, dt * n_steps)
+        if reason is not None:  # only the step as a whole is bad
+            self._restore(start)
+            raise SimulationError(f"step from t = {self.time:.6f} s over {dt * n_steps:.6g} s: "
+                                  f"{reason} ({inputs})")
+
+    def _unsupported_step(self, dt: float, loads: tuple[float, float, float]) -> str:
+        """Describe a step whose iteration does not converge (the state is at its start):
+        the contacts still changing at the last iteration and the largest dt that works."""
+        before = self._snapshot()
+        max_iter = int(self.par[kn.P_MAX_ITER])
+        self.par[kn.P_MAX_ITER] = max_iter - 1
+        if max_iter > 1:
+            self._advance(1, dt, loads)
+        penultimate = self._snapshot()
+        self._restore(before)
+        self.par[kn.P_MAX_ITER] = max_iter
+        self._advance(1, dt, loads)
+        stick0, fda0, fdt0 = penultimate[9], penultimate[6], penultimate[7]
+        moving = np.flatnonzero((self.stick != stick0) | (np.abs(self.fda - fda0) > 1e-6)
+                                | (np.abs(self.fdt - fdt0) > 1e-6))
+        sc0 = penultimate[8]
+        bit = any(self.sc[i] != sc0[i] for i in (kn.S_CONTACT, kn.S_BIT_STICK, kn.S_BIT_SIGN))
+        where = ", ".join(f"node {i} ({self.md_ref[i] + self.ua[i]:.1f} m MD)"
+                          for i in moving[:5])
+        if len(moving) > 5:
+            where += f" and {len(moving) - 5} more"
+        if bit:
+            where = (where + ", " if where else "") + "the bit"
+        suggestion = (f"no step down to {dt / 64:.3g} s converges: raise solver.max_iterations "
+                      f"(now {max_iter})")
+        for j in range(1, 7):
+            self._restore(before)
+            nonconv = self.sc[kn.S_NONCONV]
+            if (self._advance(2 ** j, dt / 2 ** j, loads) == 0
+                    and self.sc[kn.S_NONCONV] == nonconv):
+                suggestion = f"try solver.dt_s <= {dt / 2 ** j:.3g} s"
+                break
+        self._restore(before)
+        return (f"the friction active-set iteration did not converge within {max_iter} "
+                f"iterations for {NONCONVERGED_RUN_LIMIT} internal steps in a row (still "
+                f"changing: {where or 'friction magnitudes, no stick/slip state or direction'}"
+                f"): the case cannot be run at this time step; {suggestion}")
 
     def _refresh_geometry(self) -> None:
         # the string moves axially as a whole to within its stretch: watching the top, the
@@ -244,6 +445,7 @@ class Simulation:
         state: dict[str, Any] = {name: getattr(self, name).tolist() for name in STATE_ARRAYS}
         state["stick"] = self.stick.astype(int).tolist()
         state["n"] = self.n
+        state["nc_run"] = self.nc_run
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -254,6 +456,7 @@ class Simulation:
         for name in STATE_ARRAYS:
             getattr(self, name)[:] = np.asarray(state[name], dtype=float)
         self.stick[:] = np.asarray(state["stick"], dtype=np.int8)
+        self.nc_run = int(state.get("nc_run", 0))
         self._set_geometry(self.md_ref + self.u_geometry)
 
     def energy(self) -> dict[str, float]:

@@ -1,0 +1,168 @@
+"""Numerical guards of ``Simulation.step`` (issue 7, item 2): runaway energy, the elastic limit,
+non-finite state and a time step the case cannot support are a SimulationError at the first
+bad internal step, naming it, with the state left at the end of the last good step (finite
+outputs, never NaN)."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+from conftest import ideal_pipe_case
+
+from drillsim import simulator as simmod
+from drillsim.case import load_case, parse_case
+from drillsim.errors import SimulationError
+from drillsim.simulator import Simulation
+
+SMALL = "string1_step"  # 5,000 ft of string #1, vertical, off bottom
+
+
+def _finite(out: dict) -> bool:
+    return all(math.isfinite(float(v)) for v in out.values())
+
+
+def _time_in(message: str) -> float:
+    return float(re.search(r"from t = ([0-9.]+) s", message).group(1))
+
+
+def test_split_calls_are_bit_for_bit() -> None:
+    """The guards locate the first bad step by redoing a call one internal step at a time: that
+    is only sound if n calls of one step give exactly one call of n steps (on bottom, motor
+    running, friction: every branch of the kernel)."""
+    case = load_case("well_lateral").with_overrides({"well.hole_depth_ft": 5000.0})
+    a, b = Simulation(case), Simulation(case)
+    hook = a.static_hook_load_n - 8e4
+    for _ in range(4):
+        a.step(hook, 6000.0, 0.02, 0.05)
+        for _ in range(50):
+            b.step(hook, 6000.0, 0.02, 0.001)
+    assert a.sc[1] == 1.0  # the bit is on bottom
+    assert a.get_state() == b.get_state()
+
+
+def test_energy_balance_of_an_ideal_string_is_exact() -> None:
+    """Frictionless, undamped: once the state is in equilibrium with the held inputs, E⁺ − E
+    equals the work of hook, top drive and gravity to round-off (Newmark's average
+    acceleration conserves energy), so the guard's bound is the physics, not a fudge; a wrong
+    work term would show here. The first step after the inputs jump is off by the jump's
+    ½·Δu·ΔF, which the guard's margin is for."""
+    sim = Simulation(parse_case(ideal_pipe_case()))
+    hook, torque = 0.8 * sim.static_hook_load_n, 2000.0
+    excess = []
+    for _ in range(20):
+        start = sim._snapshot()
+        ua0, va0, ut0, vt0 = start[0], start[1], start[3], start[4]
+        e0 = sim._mechanical_energy(ua0, va0, ut0, vt0, 0.0)
+        sim.step(hook, torque, 0.0, 0.05)
+        e1 = sim._mechanical_energy(sim.ua, sim.va, sim.ut, sim.vt, 0.0)
+        work = (-hook * (sim.ua[0] - ua0[0]) + torque * (sim.ut[0] - ut0[0])
+                + sim.grav @ (sim.ua - ua0))
+        excess.append((e1 - e0 - work) / (e0 + abs(work)))
+    assert 1e-4 < abs(excess[0]) < 1e-2  # the jump from the static hook load
+    assert max(abs(x) for x in excess[1:]) < 1e-9  # round-off of E ≈ 1e6 J differences
+    assert sim.va[0] > 0.1  # 20 % of the weight let go: it falls, real work was done
+
+
+def test_legit_closed_loop_run_never_trips() -> None:
+    """drill_ahead's schedule (on bottom, motor, cutting) at the case's dt and at 10 ms."""
+    from drillsim.runner import run_case
+
+    case = load_case("drill_ahead").with_overrides({"solver.end_time_s": 40.0})
+    for dt in (1e-3, 1e-2):
+        res = run_case(case.with_overrides({"solver.dt_s": dt}))
+        assert res.rows[-1]["wob_lbf"] > 500.0  # on bottom, drilling
+
+
+def test_corrupted_state_is_a_runaway_at_the_first_step() -> None:
+    sim = Simulation(SMALL)
+    hook = sim.static_hook_load_n
+    sim.step(hook, 3000.0, 0.0, 0.1)
+    good = sim.get_state()
+    before = sim.outputs()
+    bad = dict(good, aa=[1e6] * sim.n)  # accelerations that no force explains
+    sim.set_state(bad)
+    with pytest.raises(SimulationError) as err:
+        sim.step(hook, 3000.0, 0.0, 0.05)
+    msg = str(err.value)
+    assert "runaway energy" in msg and "internal step 1 of 50" in msg
+    assert _time_in(msg) == pytest.approx(0.1, abs=1e-9)
+    assert sim.time == pytest.approx(0.1, abs=1e-9)  # left at the last good step
+    assert sim.get_state() == dict(bad, nc_run=0)
+    sim.set_state(good)  # a rollback goes on
+    assert sim.outputs() == before
+    assert _finite(sim.step(hook, 3000.0, 0.0, 0.05))
+
+
+@pytest.mark.parametrize("factor", [1e3, 1e9])
+def test_hook_load_orders_of_magnitude_is_an_elastic_limit_error(factor: float) -> None:
+    sim = Simulation(SMALL)
+    hook = sim.static_hook_load_n
+    sim.step(hook, 0.0, 0.0, 0.02)
+    with pytest.raises(SimulationError) as err:
+        sim.step(factor * hook, 0.0, 0.0, 0.2)
+    msg = str(err.value)
+    assert "axial strain" in msg and "elastic limit" in msg and "element 0" in msg
+    k = int(re.search(r"internal step (\d+) of 200", msg).group(1))
+    assert _finite(sim.outputs())
+    assert sim.time == pytest.approx(0.02 + (k - 1) * 1e-3, abs=1e-9)
+    # independently: k − 1 single steps are within the limit, the k-th is not
+    fresh = Simulation(SMALL)
+    fresh.step(hook, 0.0, 0.0, 0.02)
+    for _ in range(k - 1):
+        fresh.step(factor * hook, 0.0, 0.0, 1e-3)
+    strain = np.abs(np.diff(fresh.ua)) / fresh.model.mesh.elem_length_m
+    assert strain.max() <= simmod.STRAIN_LIMIT
+    assert fresh.get_state() == sim.get_state()
+    with pytest.raises(SimulationError):
+        fresh.step(factor * hook, 0.0, 0.0, 1e-3)
+
+
+def test_absurd_torque_is_a_shear_strain_error() -> None:
+    sim = Simulation(SMALL)
+    with pytest.raises(SimulationError) as err:
+        sim.step(sim.static_hook_load_n, 1e9 * 1e4, 0.0, 0.1)
+    assert "shear strain" in str(err.value)
+    assert _finite(sim.outputs())
+
+
+def test_non_finite_state_is_named_and_not_propagated() -> None:
+    sim = Simulation(SMALL)
+    state = sim.get_state()
+    state["va"][5] = float("inf")
+    sim.set_state(state)
+    with pytest.raises(SimulationError) as err:
+        sim.step(sim.static_hook_load_n, 0.0, 0.0, 0.01)
+    assert "non-finite state" in str(err.value) and "internal step 1 of 10" in str(err.value)
+    assert sim.time == 0.0
+
+
+def _rock(sim: Simulation, steps: int) -> None:
+    """Axial and torsional rocking in the lateral: contacts stick and slip all the time."""
+    hook = sim.static_hook_load_n
+    for k in range(steps):
+        sim.step(hook - 3e4 * math.sin(0.3 * k), 12000.0 * math.sin(0.05 * k), 0.0, 0.01)
+
+
+def test_a_time_step_the_case_cannot_support() -> None:
+    """Rocking at 10 ms steps with 3 active-set iterations per step: the stick/slip states
+    never settle, step after step. The error names the time, the contacts still changing and
+    what to do (a dt that converges, or more iterations); the default 60 iterations run the
+    same inputs with every step converged."""
+    case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.01})
+    sim = Simulation(case.with_overrides({"solver.max_iterations": 3}))
+    with pytest.raises(SimulationError) as err:
+        _rock(sim, 300)
+    msg = str(err.value)
+    assert "did not converge within 3 iterations" in msg
+    assert f"{simmod.NONCONVERGED_RUN_LIMIT} internal steps in a row" in msg
+    assert re.search(r"node \d+ \(\d+\.\d m MD\)", msg), msg
+    assert "solver.dt_s <=" in msg or "raise solver.max_iterations" in msg
+    assert _time_in(msg) == pytest.approx(sim.time, abs=1e-9)
+    assert _finite(sim.outputs())
+    assert sim.nc_run == simmod.NONCONVERGED_RUN_LIMIT - 1  # the run up to the bad step
+    ok = Simulation(case)
+    _rock(ok, 300)
+    assert ok.diagnostics()["nonconverged_steps"] == 0
