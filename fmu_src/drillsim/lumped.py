@@ -32,8 +32,9 @@ model's Rayleigh α_c on the top drive, the block and the string.
 Integration per internal step h, inputs held: the linear part exactly (zero-order-hold
 matrix exponential, ``scipy.linalg.expm`` once per step size), the bit force (WOB, TOB) as the
 average of its values at both ends of the step, solved implicitly (the contact in closed
-form, the TOB by safeguarded Newton in one scalar); the hole depth follows explicitly from the
-table's ROP at the end of the step.
+form against the hole extrapolated to the end of the step with the last ROP, the TOB by
+safeguarded Newton in one scalar); the hole deepens by the trapezoidal rule in the table's
+ROP. Second order in h (``tests/test_lumped.py`` checks the convergence on bottom).
 """
 
 from __future__ import annotations
@@ -400,7 +401,9 @@ class LumpedSimulation:
         xa = [xa[i] + gam_a[i][0] * fa[0] + gam_a[i][1] * fa[1] + gam_a[i][2] * fa[2]
               for i in range(4)]
         g = -0.5 * gam_a[1][2]  # u_b⁺ = u_lin − g·WOB⁺ (g > 0)
-        gap = self.md_ref_bit + xa[1] - self.hole
+        # the hole as it will be at the end of the step, extrapolated with the last ROP
+        hole_end = self.hole + h * self.rop
+        gap = self.md_ref_bit + xa[1] - hole_end
         wob = 0.0
         if gap > 0.0:
             wob = self.k_rock * gap / (1.0 + g * self.k_rock)
@@ -413,13 +416,12 @@ class LumpedSimulation:
         if wob > 0.0:
             tob, _, motor = self._solve_tob(xt[3], -0.5 * gam_t[3][1], no_load)
             xt = [xt[i] + gam_t[i][1] * 0.5 * tob for i in range(4)]
-        # --- hole: the table's ROP at the end of the step (explicit), never past the bit
+        # --- hole: trapezoidal in the table's ROP, never past the bit
         bit_md = self.md_ref_bit + xa[1]
         rop = 0.0
         if wob > 0.0:
             rop = self.rop_table.rop_m_s(wob, xt[3] + motor)
-            new_hole = min(self.hole + h * rop, max(self.hole, bit_md))
-            rop = (new_hole - self.hole) / h
+            new_hole = min(self.hole + 0.5 * h * (self.rop + rop), max(self.hole, bit_md))
             self.hole = new_hole
             wob = self.k_rock * max(0.0, bit_md - self.hole)
         self.xa, self.xt = xa, xt
