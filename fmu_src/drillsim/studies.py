@@ -763,6 +763,8 @@ def study_slide(folder: Path, ctx: Context) -> Report:
         [png], [("Sliding step tests", rows, cols)], [path])
 
 
+from .studies_lumped import study_lumped  # noqa: E402 (imports Report and helpers from here)
+
 STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "static": study_static,
     "strings": study_strings,
@@ -773,6 +775,7 @@ STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "groundbirch": study_groundbirch,
     "sensitivity": study_sensitivity,
     "slide": study_slide,
+    "lumped": study_lumped,
 }
 
 
