@@ -148,21 +148,24 @@ def _rock(sim: Simulation, steps: int) -> None:
 
 def test_a_time_step_the_case_cannot_support() -> None:
     """Rocking at 10 ms steps with 3 active-set iterations per step: the stick/slip states
-    never settle, step after step. The error names the time, the contacts still changing and
-    what to do (a dt that converges, or more iterations); the default 60 iterations run the
-    same inputs with every step converged."""
+    never settle, step after step. The first look (25 steps in a row) finds no smaller dt that
+    converges (contacts cycling: a warning); the second (50) finds one: the error names the
+    time, the contacts still changing and the dt. The default 60 iterations run the same inputs
+    with every step converged."""
     case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.01})
     sim = Simulation(case.with_overrides({"solver.max_iterations": 3}))
-    with pytest.raises(SimulationError) as err:
+    with pytest.warns(UserWarning, match="keeps cycling"), pytest.raises(SimulationError) as err:
         _rock(sim, 300)
     msg = str(err.value)
-    assert "did not converge within 3 iterations" in msg
-    assert f"{simmod.NONCONVERGED_RUN_LIMIT} internal steps in a row" in msg
+    run = int(re.search(r"within 3 iterations for (\d+) internal steps in a row", msg).group(1))
+    assert run == 2 * simmod.NONCONVERGED_RUN_LIMIT
     assert re.search(r"node \d+ \(\d+\.\d m MD\)", msg), msg
-    assert "solver.dt_s <=" in msg or "raise solver.max_iterations" in msg
+    suggested = float(re.search(r"try solver.dt_s <= ([0-9.e-]+) s", msg).group(1))
+    assert suggested < 0.01
     assert _time_in(msg) == pytest.approx(sim.time, abs=1e-9)
     assert _finite(sim.outputs())
-    assert sim.nc_run == simmod.NONCONVERGED_RUN_LIMIT - 1  # the run up to the bad step
+    assert sim.nc_run == run - 1  # the state is at the start of the bad step
+    assert sim.diagnostics()["chatter_runs"] == 1
     ok = Simulation(case)
     _rock(ok, 300)
     assert ok.diagnostics()["nonconverged_steps"] == 0

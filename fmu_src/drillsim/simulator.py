@@ -10,6 +10,7 @@ element torque positive when it drives the bit clockwise; hook load upward.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -52,9 +53,13 @@ ENERGY_EXCESS_LIMIT = 1.0
 #: load 1000× the string weight) or a corrupt state. Bundled cases stay below 0.13 %.
 STRAIN_LIMIT = 0.01
 #: A time step the case cannot support: this many internal steps in a row whose friction
-#: active set (and bit/motor iteration) did not converge within solver.max_iterations.
+#: active set (and bit/motor iteration) did not converge within solver.max_iterations, where
+#: the same step split into 2…64 substeps does converge (the error suggests that dt).
 #: Isolated non-converged steps are harmless (the longest run in any bundled case is 3, in
-#: slide_lateral, at 1 ms and at 10 ms); a run this long means the iteration cycles.
+#: slide_lateral, at 1 ms and at 10 ms). A run that no smaller dt cures is contacts cycling at
+#: the friction threshold (drill_ahead's schedule repeated on bottom: the top drive stopped
+#: while the motor drills, ~4,500 steps near the bit): a warning and a count, not an error;
+#: the run is looked at again at twice, four times, … its length.
 NONCONVERGED_RUN_LIMIT = 25
 
 
@@ -137,6 +142,8 @@ class Simulation:
         self._inv_len = 1.0 / mesh.elem_length_m
         self._shear_per_twist = 0.5 * mesh.elem_od_m / mesh.elem_length_m
         self.nc_run = 0  # non-converged internal steps in a row, up to now
+        self.nc_check = NONCONVERGED_RUN_LIMIT  # run length of the next look at nc_run
+        self.chatter_runs = 0
         self._snap_buf = np.empty((8, self.n))
         self._static_equilibrium()
         self._fill_params()
@@ -234,10 +241,10 @@ class Simulation:
         fresh = int(self.sc[kn.S_NONCONV] - nonconv)
         if status == 0 and self._check(start, loads, dt * n_steps) is None:
             if fresh == 0:
-                self.nc_run = 0
+                self.nc_run, self.nc_check = 0, NONCONVERGED_RUN_LIMIT
                 return self.outputs()
-            if fresh == n_steps and self.nc_run + n_steps < NONCONVERGED_RUN_LIMIT:
-                self.nc_run += n_steps
+            if self.nc_run + fresh < self.nc_check:  # no run within reaches the next look
+                self.nc_run += fresh  # an upper bound of the run at the end (exact if all)
                 return self.outputs()
         self._replay(start, n_steps, dt, loads)  # raises at the first bad internal step
         return self.outputs()
@@ -318,11 +325,14 @@ class Simulation:
             reason = "non-finite state" if status != 0 else self._check(before, loads, dt)
             if reason is None and self.sc[kn.S_NONCONV] > nonconv:
                 run += 1
-                if run >= NONCONVERGED_RUN_LIMIT:
+                if run >= self.nc_check:
                     self._restore(before)
-                    reason = self._unsupported_step(dt, loads)
+                    reason = self._unsupported_step(dt, loads, t0, run)
+                    if reason is None:  # no dt cures it: carry on, look again twice as late
+                        self.nc_check *= 2
+                        self._advance(1, dt, loads)
             elif reason is None:
-                run = 0
+                run, self.nc_check = 0, NONCONVERGED_RUN_LIMIT
             if reason is not None:
                 self._restore(before)
                 self.nc_run = run0
@@ -335,9 +345,12 @@ class Simulation:
             raise SimulationError(f"step from t = {self.time:.6f} s over {dt * n_steps:.6g} s: "
                                   f"{reason} ({inputs})")
 
-    def _unsupported_step(self, dt: float, loads: tuple[float, float, float]) -> str:
-        """Describe a step whose iteration does not converge (the state is at its start):
-        the contacts still changing at the last iteration and the largest dt that works."""
+    def _unsupported_step(self, dt: float, loads: tuple[float, float, float], t0: float,
+                          run: int) -> str | None:
+        """A step whose iteration does not converge (the state is at its start): the reason
+        naming the contacts still changing and the largest dt that converges, or None (and a
+        warning, once) when no smaller dt converges either: contacts cycling at the friction
+        threshold, not a time-step problem."""
         before = self._snapshot()
         max_iter = int(self.par[kn.P_MAX_ITER])
         self.par[kn.P_MAX_ITER] = max_iter - 1
@@ -358,8 +371,8 @@ class Simulation:
             where += f" and {len(moving) - 5} more"
         if bit:
             where = (where + ", " if where else "") + "the bit"
-        suggestion = (f"no step down to {dt / 64:.3g} s converges: raise solver.max_iterations "
-                      f"(now {max_iter})")
+        where = where or "friction magnitudes, no stick/slip state or direction"
+        suggestion = None
         for j in range(1, 7):
             self._restore(before)
             nonconv = self.sc[kn.S_NONCONV]
@@ -368,10 +381,19 @@ class Simulation:
                 suggestion = f"try solver.dt_s <= {dt / 2 ** j:.3g} s"
                 break
         self._restore(before)
+        if suggestion is None:
+            if self.nc_check == NONCONVERGED_RUN_LIMIT:
+                self.chatter_runs += 1
+            if self.chatter_runs == 1 and self.nc_check == NONCONVERGED_RUN_LIMIT:
+                warnings.warn(f"t = {t0:.6f} s: the friction active set keeps cycling at "
+                              f"{where} (not converged within {max_iter} iterations for "
+                              f"{NONCONVERGED_RUN_LIMIT}+ steps, at any dt down to "
+                              f"{dt / 64:.3g} s): contacts at the friction threshold; results "
+                              "there are approximate (diagnostics: chatter_runs)", stacklevel=4)
+            return None
         return (f"the friction active-set iteration did not converge within {max_iter} "
-                f"iterations for {NONCONVERGED_RUN_LIMIT} internal steps in a row (still "
-                f"changing: {where or 'friction magnitudes, no stick/slip state or direction'}"
-                f"): the case cannot be run at this time step; {suggestion}")
+                f"iterations for {run} internal steps in a row (still "
+                f"changing: {where}): the case cannot be run at this time step; {suggestion}")
 
     def _refresh_geometry(self) -> None:
         # the string moves axially as a whole to within its stretch: watching the top, the
@@ -437,6 +459,7 @@ class Simulation:
         """Solver counters: largest active-set iteration count, steps that hit the limit."""
         return {"max_iterations": float(self.sc[kn.S_ITER_MAX]),
                 "nonconverged_steps": float(self.sc[kn.S_NONCONV]),
+                "chatter_runs": float(self.chatter_runs),
                 "steps": float(self.sc[kn.S_STEPS])}
 
     # ------------------------------------------------------------------ state
@@ -445,7 +468,7 @@ class Simulation:
         state: dict[str, Any] = {name: getattr(self, name).tolist() for name in STATE_ARRAYS}
         state["stick"] = self.stick.astype(int).tolist()
         state["n"] = self.n
-        state["nc_run"] = self.nc_run
+        state["nc_run"], state["nc_check"] = self.nc_run, self.nc_check
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -457,6 +480,7 @@ class Simulation:
             getattr(self, name)[:] = np.asarray(state[name], dtype=float)
         self.stick[:] = np.asarray(state["stick"], dtype=np.int8)
         self.nc_run = int(state.get("nc_run", 0))
+        self.nc_check = int(state.get("nc_check", NONCONVERGED_RUN_LIMIT))
         self._set_geometry(self.md_ref + self.u_geometry)
 
     def energy(self) -> dict[str, float]:
