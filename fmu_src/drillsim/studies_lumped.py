@@ -259,7 +259,8 @@ def study_lumped(folder: Path, ctx: Context) -> Report:
         "at; the lumped string has no stiction either, so it never traps twist after a move "
         "and never stick-slips.",
         "No stiction and no waves: after the position move the lumped BHA ends where the top "
-        "drive did (short by " + ", ".join(_f(100 * x, 1) for x in trapped["lumped"]) + " % "
+        "drive did (short by " + ", ".join(_f(100 * abs(x), 1) for x in trapped["lumped"])
+        + " % "
         "of the top drive's move), the FE BHA ends " + ", ".join(
             _f(100 * x, 0) for x in trapped["FE"]) + " % short of it (negative: past it) — "
         "twist trapped by friction deep in the hole, and at 5,000 ft the released twist's "
