@@ -139,33 +139,44 @@ def test_non_finite_state_is_named_and_not_propagated() -> None:
     assert sim.time == 0.0
 
 
-def _rock(sim: Simulation, steps: int) -> None:
+def _rock(sim: Simulation, steps: int, h: float) -> None:
     """Axial and torsional rocking in the lateral: contacts stick and slip all the time."""
     hook = sim.static_hook_load_n
     for k in range(steps):
-        sim.step(hook - 3e4 * math.sin(0.3 * k), 12000.0 * math.sin(0.05 * k), 0.0, 0.01)
+        sim.step(hook - 3e4 * math.sin(0.3 * k), 12000.0 * math.sin(0.05 * k), 0.0, h)
 
 
 def test_a_time_step_the_case_cannot_support() -> None:
-    """Rocking at 10 ms steps with 3 active-set iterations per step: the stick/slip states
-    never settle, step after step. The first look (25 steps in a row) finds no smaller dt that
-    converges (contacts cycling: a warning); the second (50) finds one: the error names the
-    time, the contacts still changing and the dt. The default 60 iterations run the same inputs
-    with every step converged."""
-    case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.01})
-    sim = Simulation(case.with_overrides({"solver.max_iterations": 3}))
-    with pytest.warns(UserWarning, match="keeps cycling"), pytest.raises(SimulationError) as err:
-        _rock(sim, 300)
+    """Rocking at 0.1 s steps with 5 active-set iterations per step: the stick/slip states
+    never settle, 25 steps in a row, while dt/2…dt/8 would converge. The error names the time,
+    the contacts still changing and a dt; the default 60 iterations run the same inputs."""
+    case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.1})
+    sim = Simulation(case.with_overrides({"solver.max_iterations": 5}))
+    with pytest.raises(SimulationError) as err:
+        _rock(sim, 150, 0.1)
     msg = str(err.value)
-    run = int(re.search(r"within 3 iterations for (\d+) internal steps in a row", msg).group(1))
-    assert run == 2 * simmod.NONCONVERGED_RUN_LIMIT
+    run = int(re.search(r"within 5 iterations for (\d+) internal steps in a row", msg).group(1))
+    assert run == simmod.NONCONVERGED_RUN_LIMIT
     assert re.search(r"node \d+ \(\d+\.\d m MD\)", msg), msg
     suggested = float(re.search(r"try solver.dt_s <= ([0-9.e-]+) s", msg).group(1))
-    assert suggested < 0.01
+    assert suggested in (0.05, 0.025, 0.0125)
     assert _time_in(msg) == pytest.approx(sim.time, abs=1e-9)
     assert _finite(sim.outputs())
     assert sim.nc_run == run - 1  # the state is at the start of the bad step
-    assert sim.diagnostics()["chatter_runs"] == 1
     ok = Simulation(case)
-    _rock(ok, 300)
+    _rock(ok, 150, 0.1)
     assert ok.diagnostics()["nonconverged_steps"] == 0
+
+
+def test_cycling_that_no_dt_cures_is_a_warning_not_an_error() -> None:
+    """3 iterations at 10 ms: the runs of non-converged steps are not cured by a finer dt
+    either (the iteration count is the limit): counted, warned about once, the run goes on."""
+    case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.01,
+                                                     "solver.max_iterations": 3})
+    sim = Simulation(case)
+    with pytest.warns(UserWarning, match="keeps cycling") as record:
+        _rock(sim, 150, 0.01)
+    assert len(record) == 1
+    diag = sim.diagnostics()
+    assert diag["chatter_runs"] >= 1 and diag["nonconverged_steps"] > 100
+    assert _finite(sim.outputs())

@@ -54,13 +54,15 @@ ENERGY_EXCESS_LIMIT = 1.0
 STRAIN_LIMIT = 0.01
 #: A time step the case cannot support: this many internal steps in a row whose friction
 #: active set (and bit/motor iteration) did not converge within solver.max_iterations, where
-#: the same step split into 2…64 substeps does converge (the error suggests that dt).
+#: the inputs held for that many steps at dt/2, dt/4 or dt/8 converge in all but
+#: CURED_FRACTION of the finer steps (the error suggests that dt).
 #: Isolated non-converged steps are harmless (the longest run in any bundled case is 3, in
 #: slide_lateral, at 1 ms and at 10 ms). A run that no smaller dt cures is contacts cycling at
 #: the friction threshold (drill_ahead's schedule repeated on bottom: the top drive stopped
 #: while the motor drills, ~4,500 steps near the bit): a warning and a count, not an error;
 #: the run is looked at again at twice, four times, … its length.
 NONCONVERGED_RUN_LIMIT = 25
+CURED_FRACTION = 0.1
 
 
 class _Factored:
@@ -373,11 +375,12 @@ class Simulation:
             where = (where + ", " if where else "") + "the bit"
         where = where or "friction magnitudes, no stick/slip state or direction"
         suggestion = None
-        for j in range(1, 7):
+        span = NONCONVERGED_RUN_LIMIT  # steps of dt, held inputs, at a finer dt
+        for j in (1, 2, 3):
             self._restore(before)
             nonconv = self.sc[kn.S_NONCONV]
-            if (self._advance(2 ** j, dt / 2 ** j, loads) == 0
-                    and self.sc[kn.S_NONCONV] == nonconv):
+            if (self._advance(span * 2 ** j, dt / 2 ** j, loads) == 0
+                    and self.sc[kn.S_NONCONV] - nonconv <= CURED_FRACTION * span * 2 ** j):
                 suggestion = f"try solver.dt_s <= {dt / 2 ** j:.3g} s"
                 break
         self._restore(before)
@@ -387,9 +390,10 @@ class Simulation:
             if self.chatter_runs == 1 and self.nc_check == NONCONVERGED_RUN_LIMIT:
                 warnings.warn(f"t = {t0:.6f} s: the friction active set keeps cycling at "
                               f"{where} (not converged within {max_iter} iterations for "
-                              f"{NONCONVERGED_RUN_LIMIT}+ steps, at any dt down to "
-                              f"{dt / 64:.3g} s): contacts at the friction threshold; results "
-                              "there are approximate (diagnostics: chatter_runs)", stacklevel=4)
+                              f"{NONCONVERGED_RUN_LIMIT}+ steps, nor mostly at dt/2, dt/4, "
+                              f"dt/8 over {NONCONVERGED_RUN_LIMIT} steps): contacts at the "
+                              "friction threshold; results there are approximate (diagnostics: "
+                              "chatter_runs)", stacklevel=4)
             return None
         return (f"the friction active-set iteration did not converge within {max_iter} "
                 f"iterations for {run} internal steps in a row (still "
