@@ -14,6 +14,7 @@ the wait are designed from the FOPDT model (``plant_gain``, ``dead_time``,
 ``time_constant``), the MWD timing and ``phase_margin`` by
 ``drillsim.toolface_design.design_tool_face``; ``gain`` / ``settle_factor`` left at 0 take
 the designed values (and read back as them), a positive value overrides the design.
+``predictor`` picks the law: the Smith predictor (default) or move and wait.
 """
 
 from __future__ import annotations
@@ -85,6 +86,11 @@ class ToolFaceController(common.SlaveBasics, Fmi2Slave):
         self.register_variable(Integer("max_corrections", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,
                                        description="corrective moves after a move, at most"))
+        self.predictor = bool(defaults.get("predictor", True))
+        self.register_variable(Boolean("predictor", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed,
+                                       description="Smith predictor on the FOPDT model (true) "
+                                       "or move and wait (false)"))
         self.top_drive_speed_setpoint = 0.0
         common.add_outputs(self, [OUTPUT])  # keeps the value set just above
         self.moving = False
@@ -109,7 +115,8 @@ class ToolFaceController(common.SlaveBasics, Fmi2Slave):
                                kwargs.pop("plant_gain"))
             design = design_tool_face(plant, mwd_period_s=kwargs.pop("mwd_period_s"),
                                       mwd_latency_s=kwargs["mwd_latency_s"],
-                                      phase_margin_deg=kwargs.pop("phase_margin_deg"))
+                                      phase_margin_deg=kwargs.pop("phase_margin_deg"),
+                                      law="predictor" if self.predictor else "wait")
             gain, factor = kwargs.pop("gain"), kwargs.pop("settle_factor")
             if gain > 0.0 or factor > 0.0:  # set by hand (0: as designed)
                 design = override_design(design, gain=gain if gain > 0.0 else None,

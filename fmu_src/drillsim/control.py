@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Any
 
 from .errors import DrillsimError
 from .units import DEG, RPM
@@ -384,6 +385,17 @@ class ToolFaceController:
     arrival − ``mwd_latency_s``): older samples reflect pre-move states. A trusted sample
     stays usable until the next move, so a set-point change while idle acts at once.
 
+    **Predictor** (``predictor=True``: a Smith predictor on the FOPDT model). Instead of
+    waiting for the plant to settle, the law trusts the first sample taken after a move
+    ended and corrects the part of each past move the sample cannot show yet: with the
+    moves Δθ_i [measured top-drive turns, acting at their midpoints t_i] the predicted
+    eventual tool face is ``MWD + K·Σ Δθ_i·(1 − f(t_s − t_i))``, with t_s the sample time,
+    K = ``plant_gain`` and f the FOPDT unit-step response (0 before ``dead_time_s``, then
+    1 − e^(−(t − T_d)/τ)); the error is taken from that prediction. Moves whose response is
+    complete at the sample time are forgotten. A right model decides at every MWD sample
+    without over-correcting; a model whose τ is too short predicts moves as done that are
+    still on their way and over-corrects (the field's "chasing the tool face").
+
     A NaN set point disables control (output 0, any move abandoned); a NaN MWD value means
     "no sample yet". Output is 0 whenever no move is under way.
 
@@ -400,8 +412,9 @@ class ToolFaceController:
     Profiles assume roughly equal steps ``dt_s``.
 
     State (floats): mode (0 idle, 1 profile, 2 settle), clock [s], mwd [deg, NaN none],
-    sample_valid (0/1), target, ref, theta_prev [rad], direction (±1), command [rad/s],
-    settle_time, move_start, still_time [s], corrections.
+    sample_valid (0/1), sample_time [s], target, ref, theta_prev, move_theta0 [rad],
+    direction (±1), command [rad/s], settle_time, move_start, still_time [s], corrections,
+    moves; and ``pending``: the predictor's past moves, a list of [t_i s, Δθ_i rad].
     """
 
     _KEYS = (
@@ -409,15 +422,18 @@ class ToolFaceController:
         "clock",
         "mwd",
         "sample_valid",
+        "sample_time",
         "target",
         "ref",
         "theta_prev",
+        "move_theta0",
         "direction",
         "command",
         "settle_time",
         "move_start",
         "still_time",
         "corrections",
+        "moves",
     )
 
     def __init__(
@@ -436,6 +452,8 @@ class ToolFaceController:
         move_timeout_s: float = 60.0,
         settle_factor: float = 3.0,
         mwd_latency_s: float = 0.0,
+        predictor: bool = False,
+        plant_gain: float = 1.0,
     ) -> None:
         def nonneg(v: float, name: str) -> float:
             x = _finite(v, name)
@@ -467,12 +485,43 @@ class ToolFaceController:
         self.move_timeout_s = _positive(move_timeout_s, "move_timeout_s")
         self.settle_factor = nonneg(settle_factor, "settle_factor")
         self.mwd_latency_s = nonneg(mwd_latency_s, "mwd_latency_s")
+        if not isinstance(predictor, bool | int | float) or predictor not in (0, 1):
+            raise DrillsimError(f"predictor must be true or false, got {predictor!r}",
+                                where="predictor")
+        self.predictor = bool(predictor)
+        self.plant_gain = _positive(plant_gain, "plant_gain")
         self.reset()
 
     @property
     def wait_s(self) -> float:
-        """Wait after a move before MWD samples are trusted again [s]."""
+        """Wait after a move before MWD samples are trusted again [s] (predictor: 0)."""
+        if self.predictor:
+            return 0.0
         return self.dead_time_s + self.settle_factor * self.time_constant_s
+
+    def response_fraction(self, elapsed_s: float) -> float:
+        """FOPDT unit-step response of the model ``elapsed_s`` after a move [-]."""
+        t = elapsed_s - self.dead_time_s
+        if t <= 0.0:
+            return 0.0
+        if self.time_constant_s <= 0.0:
+            return 1.0
+        return 1.0 - math.exp(-t / self.time_constant_s)
+
+    def predicted_tool_face_deg(self) -> float:
+        """The MWD value plus what past moves will still add (predictor), else the MWD
+        value [deg, not wrapped]; forgets moves complete at the sample time."""
+        s = self._s
+        if not self.predictor:
+            return s["mwd"]
+        keep, pending_deg = [], 0.0
+        for t_i, angle in self._pending:
+            left = 1.0 - self.response_fraction(s["sample_time"] - t_i)
+            if left > 1e-6:
+                keep.append([t_i, angle])
+                pending_deg += math.degrees(angle) * left
+        self._pending = keep
+        return s["mwd"] + self.plant_gain * pending_deg
 
     @property
     def moving(self) -> bool:
@@ -486,19 +535,26 @@ class ToolFaceController:
             "clock": 0.0,
             "mwd": math.nan,
             "sample_valid": 0.0,
+            "sample_time": -math.inf,
             "target": 0.0,
             "ref": 0.0,
             "theta_prev": math.nan,
+            "move_theta0": 0.0,
             "direction": 0.0,
             "command": 0.0,
             "settle_time": -math.inf,
             "move_start": 0.0,
             "still_time": 0.0,
             "corrections": 0.0,
+            "moves": 0.0,
         }
+        self._pending: list[list[float]] = []
 
-    def _end_move(self) -> float:
+    def _end_move(self, theta: float) -> float:
         s = self._s
+        if self.predictor and s["mode"] != _IDLE:
+            self._pending.append([0.5 * (s["move_start"] + s["clock"]),
+                                  theta - s["move_theta0"]])
         s["mode"] = _IDLE
         s["command"] = 0.0
         s["settle_time"] = s["clock"] + self.wait_s
@@ -567,21 +623,24 @@ class ToolFaceController:
             if is_new:
                 s["mwd"] = mwd
                 taken = s["clock"] - self.mwd_latency_s
+                s["sample_time"] = taken
                 settled = s["mode"] == _IDLE and taken >= s["settle_time"] - 1e-9
                 s["sample_valid"] = 1.0 if settled else 0.0
 
         # 2. No set point: no control.
         if math.isnan(sp):
-            return self._end_move() if self.moving else 0.0
+            return self._end_move(theta) if self.moving else 0.0
 
         # 3. Idle: act on a trusted sample.
         if s["mode"] == _IDLE:
             if not (s["sample_valid"] and not math.isnan(s["mwd"])):
                 return 0.0
-            e = wrap_angle_deg(sp - s["mwd"])
+            e = wrap_angle_deg(sp - self.predicted_tool_face_deg())
             if abs(e) <= self.deadband_deg:
                 return 0.0
             s["target"] = theta + self.gain * e * DEG
+            s["move_theta0"] = theta
+            s["moves"] += 1.0
             s["move_start"] = s["clock"]
             s["corrections"] = 0.0
             s["sample_valid"] = 0.0
@@ -589,7 +648,7 @@ class ToolFaceController:
             self._start_profile(theta)
 
         if s["clock"] - s["move_start"] > self.move_timeout_s:
-            return self._end_move()
+            return self._end_move(theta)
 
         # 4. Profile.
         if s["mode"] == _PROFILE:
@@ -603,14 +662,14 @@ class ToolFaceController:
             return 0.0
         miss = abs(s["target"] - theta)
         if miss <= self.angle_tolerance or s["corrections"] >= self.max_corrections:
-            return self._end_move()
+            return self._end_move(theta)
         s["corrections"] += 1.0
         self._start_profile(theta)
         return self._profile(dt)
 
-    def get_state(self) -> dict[str, float]:
-        """The full internal state as a dict of floats (may hold NaN/inf)."""
-        return dict(self._s)
+    def get_state(self) -> dict[str, Any]:
+        """The full internal state: floats (may hold NaN/inf) and ``pending`` (a list)."""
+        return {**self._s, "pending": [list(m) for m in self._pending]}
 
     def set_state(self, state: Mapping[str, float]) -> None:
         """Restore a state from :meth:`get_state`."""
@@ -620,3 +679,4 @@ class ToolFaceController:
                 f"state lacks {sorted(missing)}", where="ToolFaceController.set_state"
             )
         self._s = {k: float(state[k]) for k in self._KEYS}
+        self._pending = [[float(t), float(a)] for t, a in state.get("pending", [])]
