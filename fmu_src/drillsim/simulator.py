@@ -54,8 +54,8 @@ ENERGY_EXCESS_LIMIT = 1.0
 STRAIN_LIMIT = 0.01
 #: A time step the case cannot support: this many internal steps in a row whose friction
 #: active set (and bit/motor iteration) did not converge within solver.max_iterations, where
-#: the inputs held for that many steps at dt/2, dt/4 or dt/8 converge in all but
-#: CURED_FRACTION of the finer steps (the error suggests that dt).
+#: the inputs held for that many steps fail at dt as well, but converge at dt/2, dt/4 or dt/8
+#: in all but CURED_FRACTION of the finer steps (the error suggests that dt).
 #: Isolated non-converged steps are harmless (the longest run in any bundled case is 3, in
 #: slide_lateral, at 1 ms and at 10 ms). A run that no smaller dt cures is contacts cycling at
 #: the friction threshold (drill_ahead's schedule repeated on bottom: the top drive stopped
@@ -375,8 +375,11 @@ class Simulation:
             where = (where + ", " if where else "") + "the bit"
         where = where or "friction magnitudes, no stick/slip state or direction"
         suggestion = None
-        span = NONCONVERGED_RUN_LIMIT  # steps of dt, held inputs, at a finer dt
-        for j in (1, 2, 3):
+        span = NONCONVERGED_RUN_LIMIT  # steps of dt, held inputs: at dt, then at finer dts
+        nonconv = self.sc[kn.S_NONCONV]
+        self._advance(span, dt, loads)
+        held_fails = self.sc[kn.S_NONCONV] - nonconv > (1.0 - CURED_FRACTION) * span
+        for j in (1, 2, 3) if held_fails else ():
             self._restore(before)
             nonconv = self.sc[kn.S_NONCONV]
             if (self._advance(span * 2 ** j, dt / 2 ** j, loads) == 0
