@@ -111,6 +111,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "latency_s": Key(5.0, NUM, 0, 1e4, "delay before an update arrives at surface"),
         "tool_face_offset_deg": Key(0.0, NUM, -360, 360, "scribe offset"),
     },
+    "rocking": {  # drillsim.rocking.TorqueRocking between the tool-face controller and top drive
+        "enabled": Key(False, bool, doc="torque rocking while the tool-face controller runs"),
+        "turns_cw": Key(2.0, NUM, 0, 100, "top-drive swing clockwise of the centre [rev]"),
+        "turns_ccw": Key(2.0, NUM, 0, 100, "top-drive swing counter-clockwise of it [rev]"),
+        "speed_rpm": Key(10.0, NUM, 0, 200, "rocking speed", lo_open=True),
+        "acceleration_rpm_per_s": Key(10.0, NUM, 0, 1000, "rocking acceleration",
+                                      lo_open=True),
+        "position_gain_per_s": Key(1.0, NUM, 0, 50,
+                                   "angle correction of the swing (0: none) [1/s]"),
+    },
     "schedule": {
         "columns": Key(["time_s", "rop_ft_per_h", "top_drive_rpm", "flow_gpm"], list,
                        doc="set-point columns (time_s first)"),

@@ -16,6 +16,7 @@ from .control import HoistPI, ToolFaceController, TopDrivePI
 from .errors import DrillsimError
 from .model import build_model
 from .resources import resolve
+from .rocking import TorqueRocking, case_rocking
 from .schedule import Schedule
 from .simulator import Simulation
 from .telemetry import MwdTelemetry
@@ -68,6 +69,8 @@ class ClosedLoop:
                     "(`drillsim step-test` measures them)", case.source,
                     "controllers.tool_face_dead_time_s")
             self.tool_face = ToolFaceController(td, tau, mwd_latency_s=mwd["latency_s"])
+        # torque rocking between the tool-face controller and the top-drive PI ([rocking])
+        self.rocking: TorqueRocking | None = case_rocking(case)
         self.control_dt = case.value("solver", "control_interval_s")
         self.output_dt = case.value("solver", "output_interval_s")
         end = case.value("solver", "end_time_s")
@@ -92,10 +95,15 @@ class ClosedLoop:
             t = k * h
             sp = self.schedule.at(t)
             speed_sp = sp["top_drive_speed_setpoint"]
+            angle = out["top_drive_angle"]  # rocking: the tool-face controller sees the centre
+            if self.rocking is not None:
+                angle = self.rocking.centre_angle_of(angle)
             if self.tool_face is not None:  # a NaN set point: no control, output 0
                 speed_sp += self.tool_face.step(sp["tool_face_setpoint"], mwd_deg,
-                                                out["top_drive_angle"], h,
+                                                angle, h,
                                                 new_sample=self.telemetry.new_sample)
+            if self.rocking is not None:
+                speed_sp = self.rocking.step(speed_sp, out["top_drive_angle"], h)
             inputs["hook_load"] = self.hoist.step(sp["block_velocity_setpoint"],
                                                   out["block_velocity"], h)
             inputs["top_drive_torque"] = self.top_drive.step(speed_sp, out["top_drive_speed"], h)

@@ -551,7 +551,8 @@ def read_ssp(path: str | Path) -> System:
 
 #: FMU file of each standard component in the folder ``build_fmu.py`` writes.
 FMU_FILES = {name: f"{name}.fmu" for name in
-             ("DrillString", "HoistPI", "TopDrivePI", "ToolFaceController", "Schedule")}
+             ("DrillString", "HoistPI", "TopDrivePI", "ToolFaceController", "Schedule",
+              "TorqueRocking")}
 
 #: Rig loops: Schedule → HoistPI/TopDrivePI → DrillString, the plant feeding back (the
 #: top-drive speed set point comes from the Schedule or the ToolFaceController).
@@ -579,6 +580,20 @@ TOOL_FACE_CONNECTIONS = (
 #: tool face to 90 deg from 60 s); its schedule, gains and tool-face timing come from the case.
 SLIDE_CASE = "slide_lateral"
 SLIDE_END_S = 900.0
+#: Torque rocking (drillsim.rocking): the TorqueRocking block between the ToolFaceController
+#: and the TopDrivePI; the controller sees the centre angle, not the swinging top drive.
+ROCKING_CONNECTIONS = (
+    ("Schedule", "tool_face_setpoint", "ToolFaceController", "tool_face_setpoint"),
+    ("DrillString", "tool_face_mwd", "ToolFaceController", "tool_face_mwd"),
+    ("TorqueRocking", "centre_angle", "ToolFaceController", "top_drive_angle"),
+    ("ToolFaceController", "top_drive_speed_setpoint", "TorqueRocking",
+     "top_drive_speed_setpoint_in"),
+    ("DrillString", "top_drive_angle", "TorqueRocking", "top_drive_angle"),
+    ("TorqueRocking", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
+)
+#: Swing of slide_rocking [rev each way]: on the 5,000 ft lateral a full turn each way
+#: already reaches the bit while sliding and swings the tool face (docs/rocking.md).
+SLIDE_ROCKING_TURNS = 0.5
 
 
 def rig_parameters(case_name: str) -> dict[str, Value]:
@@ -643,8 +658,13 @@ def standard_systems(fmu_dir: str | Path, out_dir: str | Path, step: float = 0.0
     the FMU the extracted path; other masters need the working directory at the extracted
     SSP, as :func:`drillsim.cosim.run_fmpy` arranges). Gains: :func:`rig_parameters`;
     tool-face dead time and time constant: :func:`tool_face_timing`.
+
+    - ``slide_rocking.ssp``: ``slide_toolface`` with the TorqueRocking block between the
+      ToolFaceController and the TopDrivePI (``SLIDE_ROCKING_TURNS`` each way at the
+      case's ``[rocking]`` speed; the controller reads ``TorqueRocking.centre_angle``).
     """
     from .case import load_case
+    from .units import RPM
 
     fmus = Path(fmu_dir)
     out = Path(out_dir)
@@ -684,6 +704,21 @@ def standard_systems(fmu_dir: str | Path, out_dir: str | Path, step: float = 0.0
         [*RIG_CONNECTIONS, *TOOL_FACE_CONNECTIONS], params,
         stop_time=SLIDE_END_S, step=step, name="slide_toolface",
         description=f"slide on bottom, tool face oriented to 90 deg and held, case {case_name}"))
+    rocking = case.values["rocking"]
+    written.append(write_ssp(
+        out / "slide_rocking.ssp",
+        {**rig, "ToolFaceController": fmus / FMU_FILES["ToolFaceController"],
+         "TorqueRocking": fmus / FMU_FILES["TorqueRocking"]},
+        [*RIG_CONNECTIONS, *ROCKING_CONNECTIONS],
+        {**params, "TorqueRocking.enabled": True,
+         "TorqueRocking.turns_cw": SLIDE_ROCKING_TURNS,
+         "TorqueRocking.turns_ccw": SLIDE_ROCKING_TURNS,
+         "TorqueRocking.speed": rocking["speed_rpm"] * RPM,
+         "TorqueRocking.acceleration": rocking["acceleration_rpm_per_s"] * RPM,
+         "TorqueRocking.position_gain": rocking["position_gain_per_s"]},
+        stop_time=SLIDE_END_S, step=step, name="slide_rocking",
+        description=f"slide_toolface with torque rocking {SLIDE_ROCKING_TURNS:g} turn each "
+                    f"way between the tool-face controller and the top drive, case {case_name}"))
     return written
 
 

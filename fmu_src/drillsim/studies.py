@@ -763,6 +763,8 @@ def study_slide(folder: Path, ctx: Context) -> Report:
         [png], [("Sliding step tests", rows, cols)], [path])
 
 
+from .rocking_study import study_rocking  # noqa: E402 (imports Report from here when run)
+from .slide_study import study_slide_control  # noqa: E402 (imports Report from here when run)
 from .studies_lumped import study_lumped  # noqa: E402 (imports Report and helpers from here)
 
 STUDIES: dict[str, Callable[[Path, Context], Report]] = {
@@ -776,6 +778,8 @@ STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "sensitivity": study_sensitivity,
     "slide": study_slide,
     "lumped": study_lumped,
+    "rocking": study_rocking,
+    "slide_control": study_slide_control,
 }
 
 
