@@ -148,11 +148,13 @@ def _rock(sim: Simulation, steps: int, h: float) -> None:
 
 def test_a_time_step_the_case_cannot_support() -> None:
     """Rocking at 0.1 s steps with 5 active-set iterations per step: the stick/slip states
-    never settle, 25 steps in a row, while dt/2…dt/8 would converge. The error names the time,
-    the contacts still changing and a dt; the default 60 iterations run the same inputs."""
+    never settle, 25 steps in a row. The first such run is not a dt problem (the held inputs
+    converge at 0.1 s: a warning); a later one is (held inputs fail at 0.1 s, converge at a
+    finer dt). The error names the time, the contacts still changing and the dt; the default
+    60 iterations run the same inputs."""
     case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.1})
     sim = Simulation(case.with_overrides({"solver.max_iterations": 5}))
-    with pytest.raises(SimulationError) as err:
+    with pytest.warns(UserWarning, match="keeps cycling"), pytest.raises(SimulationError) as err:
         _rock(sim, 150, 0.1)
     msg = str(err.value)
     run = int(re.search(r"within 5 iterations for (\d+) internal steps in a row", msg).group(1))

@@ -220,7 +220,11 @@ class Simulation:
 
     def step(self, hook_load_n: float, top_drive_torque_nm: float, pump_flow_m3_s: float = 0.0,
              duration_s: float | None = None) -> dict[str, float]:
-        """Hold the inputs for ``duration_s`` (default one internal step) and return outputs."""
+        """Hold the inputs for ``duration_s`` (default one internal step) and return outputs.
+
+        Raises SimulationError at the first bad internal step (non-finite state, runaway
+        energy, beyond the elastic limit, or a run of non-converged steps a finer dt cures),
+        naming it; the state is then that at the end of the last good internal step."""
         for name, value in (("hook_load", hook_load_n), ("top_drive_torque", top_drive_torque_nm),
                             ("pump_flow", pump_flow_m3_s)):
             if not math.isfinite(value):
