@@ -592,8 +592,9 @@ ROCKING_CONNECTIONS = (
     ("TorqueRocking", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
 )
 #: Swing of slide_rocking [rev each way]: on the 5,000 ft lateral a full turn each way
-#: already reaches the bit while sliding and swings the tool face (docs/rocking.md).
-SLIDE_ROCKING_TURNS = 0.5
+#: already reaches the bit while sliding and swings the tool face, and with the draw-works
+#: on ROP ½ turn puts enough weight through to stall the motor (docs/rocking.md).
+SLIDE_ROCKING_TURNS = 0.25
 
 
 def rig_parameters(case_name: str) -> dict[str, Value]:
