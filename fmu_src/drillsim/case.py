@@ -105,6 +105,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "top_drive_ti_s": Key(None, NUM, 0, 1e6, "override the tuned top-drive Ti", lo_open=True),
         "tool_face_dead_time_s": Key(None, NUM, 0, 1e4, "tool-face controller T_d"),
         "tool_face_time_constant_s": Key(None, NUM, 0, 1e4, "tool-face controller τ"),
+        "tool_face_plant_gain": Key(1.0, NUM, 0.01, 10, "tool-face deg per deg of top-drive "
+                                    "turn once settled, K (sliding: < 1)"),
+        "tool_face_phase_margin_deg": Key(60.0, NUM, 1, 89, "phase margin the tool-face "
+                                          "controller is designed for"),
+        "tool_face_law": Key("predictor", str, doc="tool-face law: predictor (Smith "
+                             "predictor) or wait (move and wait)"),
+        "tool_face_gain": Key(None, NUM, 0, 10, "override the designed tool-face gain",
+                              lo_open=True),
+        "tool_face_settle_factor": Key(None, NUM, 0, 100, "override the designed wait "
+                                       "(T_d + factor·τ)"),
     },
     "mwd": {
         "update_period_s": Key(20.0, NUM, 0, 1e4, "tool-face update period", lo_open=True),

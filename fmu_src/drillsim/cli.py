@@ -230,6 +230,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .cli_analysis import register
 
     register(sub)  # step-test, sweep, study
+    from .cli_slide import register as register_slide
+
+    register_slide(sub)  # slide-study, kpi
     return ap
 
 

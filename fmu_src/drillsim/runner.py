@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 from .case import Case
 from .control import HoistPI, ToolFaceController, TopDrivePI
-from .errors import DrillsimError
 from .model import build_model
 from .resources import resolve
 from .rocking import TorqueRocking, case_rocking
@@ -21,6 +20,7 @@ from .schedule import Schedule
 from .simulator import Simulation
 from .telemetry import MwdTelemetry
 from .timeseries import to_row
+from .toolface_design import ToolFaceDesign, design_from_case
 from .tuning import RigTuning, tune_rig
 
 
@@ -59,16 +59,10 @@ class ClosedLoop:
         self.telemetry = MwdTelemetry(mwd["update_period_s"], mwd["latency_s"],
                                       initial_deg=self.sim.tool_face_deg())
         self.tool_face: ToolFaceController | None = None
+        self.tool_face_design: ToolFaceDesign | None = None
         if "tool_face_deg" in self.schedule.columns:
-            ctl = case.values["controllers"]
-            td, tau = ctl["tool_face_dead_time_s"], ctl["tool_face_time_constant_s"]
-            if td is None or tau is None:
-                raise DrillsimError(
-                    "the schedule has a tool_face_deg column: set controllers."
-                    "tool_face_dead_time_s and controllers.tool_face_time_constant_s "
-                    "(`drillsim step-test` measures them)", case.source,
-                    "controllers.tool_face_dead_time_s")
-            self.tool_face = ToolFaceController(td, tau, mwd_latency_s=mwd["latency_s"])
+            self.tool_face_design = design_from_case(case)
+            self.tool_face = ToolFaceController(**self.tool_face_design.controller_kwargs())
         # torque rocking between the tool-face controller and the top-drive PI ([rocking])
         self.rocking: TorqueRocking | None = case_rocking(case)
         self.control_dt = case.value("solver", "control_interval_s")

@@ -764,6 +764,7 @@ def study_slide(folder: Path, ctx: Context) -> Report:
 
 
 from .rocking_study import study_rocking  # noqa: E402 (imports Report from here when run)
+from .slide_study import study_slide_control  # noqa: E402 (imports Report from here when run)
 from .studies_lumped import study_lumped  # noqa: E402 (imports Report and helpers from here)
 
 STUDIES: dict[str, Callable[[Path, Context], Report]] = {
@@ -778,6 +779,7 @@ STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "slide": study_slide,
     "lumped": study_lumped,
     "rocking": study_rocking,
+    "slide_control": study_slide_control,
 }
 
 

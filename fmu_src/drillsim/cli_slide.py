@@ -1,0 +1,96 @@
+"""``drillsim slide-study`` and ``drillsim kpi``: the tool-face tuning comparison and the
+slide KPIs of any run (CONTROL.md)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from .errors import DrillsimError
+
+UNITS = ("Units: times s, angles deg, ROP ft/h. KPI rules: drillsim.kpi (time to orient: "
+         "first entry into +-15 deg held 60 s; sliding: set point active, WOB >= 500 lbf, "
+         "|top-drive rpm| <= 15).")
+
+
+def _fmt(v: object) -> str:
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.4g}"
+    return str(v)
+
+
+def _cmd_kpi(args: argparse.Namespace) -> int:
+    from .kpi import kpis_from_columns, load_run_columns
+
+    options = {"band_deg": args.band_deg, "hold_s": args.hold_s,
+               "on_bottom_wob_lbf": args.on_bottom_wob_lbf, "max_slide_rpm": args.max_slide_rpm}
+    for run in args.runs:
+        kpis = kpis_from_columns(load_run_columns(run), **options).as_dict()
+        print(f"{run}: " + ", ".join(f"{k}={_fmt(v)}" for k, v in kpis.items()))
+    return 0
+
+
+def _cmd_slide_study(args: argparse.Namespace) -> int:
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .slide_study import KPI_COLUMNS, RUNS, SCENARIOS, compare, plot_comparison
+    from .timeseries import write_csv
+
+    names = args.scenario or list(SCENARIOS)
+    unknown = [n for n in names if n not in SCENARIOS]
+    if unknown:
+        raise DrillsimError(f"unknown scenario {unknown[0]!r}; known: {', '.join(SCENARIOS)}",
+                            where="--scenario")
+    out = Path(args.out)
+    executor = None if args.workers == 1 else ProcessPoolExecutor(max_workers=args.workers)
+    try:
+        _, rows = compare(names, RUNS, executor)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    cols = ["scenario", "tuning", "law", "plant_gain", "dead_time_s", "time_constant_s",
+            "gain", "decision_period_s", "phase_margin_deg", *KPI_COLUMNS, "error"]
+    write_csv(out / "slide_study.csv", [{k: v for k, v in r.items() if k != "trace"}
+                                        for r in rows], cols)
+    plot_comparison(rows, out / "slide_study.png")
+    shown = ["scenario", "tuning", "law", "time_constant_s", *KPI_COLUMNS[:4], "corrections"]
+    print("  ".join(shown))
+    for r in rows:
+        print("  ".join(_fmt(r.get(c, r.get("error", ""))) for c in shown))
+    print(f"wrote {out / 'slide_study.csv'} and {out / 'slide_study.png'}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``slide-study`` and ``kpi`` to drillsim's subcommands."""
+    from .slide_study import SCENARIOS
+
+    p = subparsers.add_parser(
+        "slide-study", help="tool-face controller tuned three ways, slide KPIs compared",
+        description="For each slide scenario (" + ", ".join(SCENARIOS) + "): identify T_d, "
+        "tau and K while sliding (simulator), take the analytical tau (thesis Eq. 57) and the "
+        "operators' hand-tuned tau, design the tool-face controller for each, run rotate -> "
+        "stop -> orient -> run to bottom -> slide with ROP steps, and compare the slide KPIs. "
+        "Writes OUT/slide_study.csv and OUT/slide_study.png.", epilog=UNITS)
+    p.add_argument("--scenario", action="append", metavar="NAME",
+                   help="a scenario (repeatable; default all)")
+    p.add_argument("--out", default="slide_study", help="output folder (default ./slide_study)")
+    p.add_argument("--workers", type=int, help="worker processes (default: CPU count; 1 = here)")
+    p.set_defaults(func=_cmd_slide_study)
+
+    p = subparsers.add_parser(
+        "kpi", help="slide KPIs of a run CSV (drillsim run or drillsim cosim)",
+        description="Time to orient, tool-face error mean/std, %% within +-15/+-30 deg, "
+        "sliding ROP, corrections and moves of each run CSV: a `drillsim run` CSV (oilfield "
+        "columns) or a `drillsim cosim` result (COMPONENT.variable columns in SI; the "
+        "DrillString tool_face, wob, top_drive_speed, hole_depth and the tool-face set point "
+        "and command are needed).", epilog=UNITS)
+    p.add_argument("runs", nargs="+", metavar="RUN.csv")
+    p.add_argument("--band-deg", type=float, default=15.0, help="orient band (default 15)")
+    p.add_argument("--hold-s", type=float, default=60.0, help="hold time (default 60)")
+    p.add_argument("--on-bottom-wob-lbf", type=float, default=500.0,
+                   help="sliding needs WOB >= this (default 500)")
+    p.add_argument("--max-slide-rpm", type=float, default=15.0,
+                   help="sliding needs |top-drive rpm| <= this (default 15)")
+    p.set_defaults(func=_cmd_kpi)
