@@ -23,7 +23,9 @@ MWD update period ``mwd_period_s`` (20–90 s) and latency ``latency_s``.
 design_tool_face` (phase margin 60°):
 
 * ``identified`` — the simulator's sliding step test at this depth
-  (:func:`drillsim.slide_test.slide_step_test`): T_d, τ and K = tool-face change / move;
+  (:func:`drillsim.slide_test.slide_step_test`): T_d, τ and K = tool-face change / move
+  (kept in [0.05, 1]: once settled a move cannot turn the tool face more than itself; an
+  identification above 1 is drift-removal error);
 * ``analytical`` — the SCADA estimate: τ of thesis Eq. 57 from the string delta torque of
   an off-bottom speed run (:func:`drillsim.analysis.step_test`), T_d = the torsional wave's
   travel time L·√(ρ/G), K = 1;
@@ -161,8 +163,8 @@ def tunings(sc: Scenario, names: Sequence[str] = TUNINGS) -> dict[str, dict[str,
         began = time.perf_counter()
         if name == "identified":
             res = slide_step_test(base, flow_gpm=sc.flow_gpm, dt=STUDY_DT_S, observe_s=900.0)
-            k = res.tool_face_change_deg / res.move_deg
-            values = {"plant_gain": min(max(k, 0.05), 1.0), "dead_time_s": res.dead_time_s,
+            values = {"plant_gain": min(max(res.plant_gain, 0.05), 1.0),
+                      "dead_time_s": res.dead_time_s,
                       "time_constant_s": res.time_constant_s}
         elif name == "analytical":
             res = step_test(base.with_overrides({"solver.dt_s": STUDY_DT_S}), "speed",

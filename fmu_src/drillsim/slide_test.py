@@ -58,10 +58,15 @@ class SlideStepResult:
     def time_constant_s(self) -> float:
         return self.identification.time_constant_s
 
+    @property
+    def plant_gain(self) -> float:
+        """K of the FOPDT model: tool-face change per degree of top-drive move [-]."""
+        return self.tool_face_change_deg / self.move_deg
+
     def summary(self) -> dict[str, Any]:
         return {"dead_time_s": self.dead_time_s, "time_constant_s": self.time_constant_s,
                 "analytical_time_constant_s": self.viscous_time_constant_s,
-                "method": "slide", "move_deg": self.move_deg,
+                "plant_gain": self.plant_gain, "method": "slide", "move_deg": self.move_deg,
                 "tool_face_change_deg": self.tool_face_change_deg,
                 "drift_deg_per_s": self.drift_deg_per_s, "wob_lbf": self.wob_lbf,
                 "rop_ft_per_h": self.rop_ft_per_h, "bit_depth_ft": self.bit_depth_ft,
