@@ -14,9 +14,12 @@ load (top-element tension) over the last 3 s, then restore the state.
 Physics: the string's length is fixed, so drilling moves the whole string down the hole by
 the drilled length Δ; no pipe is added. Off bottom, at rest axially, rotating, the top tension
 is the buoyed weight projected on the hole axis, Σ_e w_e cos Ī_e (less half the top element's,
-which node 0 carries): the prediction evaluates it at the probe's node depths. Its drift is
-ΔT ≈ −Δ (w_top cos I_top − w_bit cos I_bit): pipe leaves the vertical top section and BHA goes
-further into the 92° lateral (cos < 0, a slight further loss). The simulator refreshes its
+which node 0 carries): the prediction evaluates it at the probe's node depths. Only pipe
+that passes through a curve changes its projection: d/dΔ Σ w cos I = −Σ w sin I dI/dMD, so
+the S-shaped nudge (up to 18° and back) cancels and the build from vertical to the 92° lateral
+(drill pipe there) gives the closed form ΔT ≈ −Δ w_dp (cos 0° − cos 92°) = −1.035 w_dp Δ:
+the string gets lighter at the hook by about the buoyed weight of the drilled length of drill
+pipe (the same pipe moved from vertical into the lateral). The simulator refreshes its
 along-hole geometry only after nodes move GEOMETRY_REFRESH_M, so it may lag the prediction by up
 to w_top·GEOMETRY_REFRESH_M.
 
@@ -110,7 +113,8 @@ def probe(loop: ClosedLoop, out: dict[str, float]) -> dict[str, float]:
 
 
 def weights(loop: ClosedLoop) -> dict[str, float]:
-    """w (N/m) and inclination (deg) at the top and at the bit, for the closed-form drift."""
+    """w (N/m) and inclination (deg) at the top and at the bit (the lateral's, where the build
+    ends), for the closed-form drift; the build section holds drill pipe, as the top does."""
     sim, m = loop.sim, loop.sim.model
     inc, _, _ = m.trajectory.at(np.clip(sim.md_ref + sim.ua, m.trajectory.md_m[0], None))
     w = m.elem_buoyed_weight_n / m.mesh.elem_length_m
@@ -153,8 +157,8 @@ def run(hours: float, quiet: bool) -> dict:
     first, last = cycles[0], cycles[-1]
     drilled = last["bit_depth_m"] - first["bit_depth_m"]
     g = geometry
-    closed = -drilled * (g["w_top_n_m"] * math.cos(math.radians(g["inc_top_deg"]))
-                         - g["w_bit_n_m"] * math.cos(math.radians(g["inc_bit_deg"])))
+    closed = -drilled * g["w_top_n_m"] * (math.cos(math.radians(g["inc_top_deg"]))
+                                          - math.cos(math.radians(g["inc_bit_deg"])))
     drift = last["hook_load_n"] - first["hook_load_n"]
     pred = last["predicted_n"] - first["predicted_n"]
     rtfs = [r["rtf"] for r in cycles[1:]]
