@@ -420,3 +420,194 @@ def restore(slave: Any, state: Mapping[str, Any], restore_inner: Callable[[Any],
         slave._failure = state["failure"]
     except Exception as exc:  # a bad state must not be fatal: refuse further steps
         slave._failure = report_error(slave, describe(exc, "fmi2SetFMUstate failed"))
+
+
+# --------------------------------------------------------------------------- plant slaves
+# DrillString and LumpedDrillString: the same ports and case/MWD parameters (INTERFACE.md §1),
+# a different simulation behind them. Each wrapper keeps what is its own: the simulation it
+# builds, its own parameters and the output descriptions.
+
+#: The plant inputs ``(name, SI unit, description)``.
+PLANT_INPUTS = (
+    ("hook_load", "N", "upward force the draw-works puts on the hook/block"),
+    ("top_drive_torque", "N.m", "torque the top-drive motor puts on the string (clockwise +)"),
+    ("pump_flow", "m3/s", "mud flow through the motor (>= 0)"),
+)
+#: The plant's Boolean outputs ``(name, description)``.
+PLANT_BOOLEAN_OUTPUTS = (("on_bottom", "bit in contact with the hole bottom"),)
+#: The MWD parameters after ``internal_step`` ``(name, SI unit, default, description)``.
+PLANT_MWD_PARAMETERS = (
+    ("mwd_update_period", "s", 20.0, "MWD tool-face update period"),
+    ("mwd_latency", "s", 5.0, "delay before an MWD update arrives at surface"),
+    ("tool_face_offset", "deg", 0.0, "scribe offset"),
+)
+
+
+def plant_units(*tables: Iterable[tuple[Any, ...]]) -> dict[str, str]:
+    """``UNITS`` from variable tables whose rows are ``(name, SI unit, ...)``."""
+    return {row[0]: row[1] for table in tables for row in table}
+
+
+class PlantSlave(SlaveBasics):
+    """What the plant slaves share (mix in before ``Fmi2Slave``): ports, the ``case`` and
+    PARAMETERS parameters (one left alone takes the case file's value), MWD telemetry,
+    stepping and FMU state.
+
+    A subclass sets MODEL, DEFAULT_CASE, INPUTS, OUTPUTS, BOOLEAN_OUTPUTS, PARAMETERS
+    (``internal_step``, then PLANT_MWD_PARAMETERS) and ``SPOILT_BY_FAILURE``, calls
+    :meth:`_register_plant` in ``__init__`` and writes ``_initialize`` with
+    :meth:`_plant_case`, :meth:`_plant_telemetry` and :meth:`_plant_start`. The simulation
+    has ``step(hook_load, top_drive_torque, pump_flow, duration) -> outputs``, ``outputs()``,
+    ``get_state``/``set_state``, ``tool_face_deg()``, ``dt``, ``model`` and
+    ``static_hook_load_n``.
+    """
+
+    MODEL = ""
+    DEFAULT_CASE = "appalachia"
+    INPUTS: tuple[tuple[str, str, str], ...] = PLANT_INPUTS
+    OUTPUTS: tuple[tuple[str, str, str], ...] = ()
+    BOOLEAN_OUTPUTS: tuple[tuple[str, str], ...] = PLANT_BOOLEAN_OUTPUTS
+    PARAMETERS: tuple[tuple[str, str, float, str], ...] = ()
+    #: True: a SimulationError leaves the simulation's state spoilt (only a rollback goes
+    #: on); False: the simulation restored its state and the inputs are the problem.
+    SPOILT_BY_FAILURE = True
+
+    def _register_plant(self, defaults: Mapping[str, Any],
+                        strings: Iterable[tuple[str, str]] = ()) -> None:
+        """Set up the bookkeeping and register inputs, outputs, the ``case`` String parameter,
+        the ``strings`` String parameters ``(name, description)`` (their attributes set
+        already) and PARAMETERS; the build's ``defaults`` preset values and count as set."""
+        from pythonfmu.variables import Boolean, String
+
+        self._params = Parameters()
+        self._sim: Any = None
+        self._mwd: Any = None
+        self._ready = False
+        self._failure: str | None = None
+        self._time = 0.0
+
+        add_inputs(self, self.INPUTS)
+        add_outputs(self, self.OUTPUTS)
+        for name, desc in self.BOOLEAN_OUTPUTS:
+            setattr(self, name, False)
+            self.register_variable(Boolean(name, causality=Fmi2Causality.output,
+                                           variability=Fmi2Variability.discrete,
+                                           initial=Fmi2Initial.exact, description=desc))
+        self.case = str(defaults.get("case", self.DEFAULT_CASE))
+        for name, desc in (("case", "case TOML path or the name of a bundled example case"),
+                           *strings):
+            self.register_variable(String(
+                name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                description=desc, setter=self._params.setter(self, name)))
+        for name, _, value, desc in self.PARAMETERS:
+            setattr(self, name, float(defaults.get(name, value)))
+            if name in defaults:  # a preset in the defaults file counts as set
+                self._params.explicit.add(name)
+            self.register_variable(Real(
+                name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                description=desc + " (if not set: the case file's value)",
+                setter=self._params.setter(self, name)))
+
+    # ------------------------------------------------------------------ initialization
+    def exit_initialization_mode(self) -> None:
+        initialize(self, self.MODEL, self._initialize)
+
+    def _initialize(self) -> None:
+        raise NotImplementedError
+
+    def _plant_case(self) -> tuple[Any, float, float, float]:
+        """Forget any earlier simulation; load ``case`` (with ``tool_face_offset`` if set)
+        and resolve ``(case, internal_step [s], mwd_update_period [s], mwd_latency [s])``:
+        a parameter left alone takes the case file's value."""
+        from drillsim.case import load_case
+        from drillsim.errors import DrillsimError
+
+        self._sim = self._mwd = None
+        explicit = self._params.explicit
+        try:
+            case = load_case(str(self.case))
+        except DrillsimError as exc:
+            raise FmuError(f"parameter case = {self.case!r}: {exc}") from None
+        if "tool_face_offset" in explicit:
+            offset = float(self.tool_face_offset)
+            if not math.isfinite(offset):
+                raise FmuError(f"parameter tool_face_offset must be finite, got {offset}")
+            try:
+                case = case.with_overrides({"mwd.tool_face_offset_deg": offset})
+            except DrillsimError as exc:
+                raise FmuError(f"parameter tool_face_offset = {offset!r}: {exc}") from None
+        mwd_case = case.values["mwd"]
+        dt = (float(self.internal_step) if "internal_step" in explicit
+              else case.value("solver", "dt_s"))
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise FmuError(f"parameter internal_step must be > 0 s and finite, got {dt!r}")
+        period = (float(self.mwd_update_period) if "mwd_update_period" in explicit
+                  else mwd_case["update_period_s"])
+        latency = float(self.mwd_latency) if "mwd_latency" in explicit else mwd_case["latency_s"]
+        return case, dt, period, latency
+
+    def _plant_telemetry(self, sim: Any, period: float, latency: float) -> Any:
+        """The MWD telemetry (update period and latency [s]) starting at ``sim``'s tool face."""
+        from drillsim.errors import DrillsimError
+        from drillsim.telemetry import MwdTelemetry
+
+        try:
+            return MwdTelemetry(period, latency, initial_deg=sim.tool_face_deg())
+        except DrillsimError as exc:
+            raise FmuError(f"parameter {exc}") from None
+
+    def _plant_start(self, sim: Any, mwd: Any) -> None:
+        """Read the resolved parameters back, keep ``sim`` and ``mwd``, set the outputs."""
+        self.internal_step = sim.dt
+        self.mwd_update_period = mwd.update_period_s
+        self.mwd_latency = mwd.latency_s
+        self.tool_face_offset = sim.model.tool_face_offset_deg
+        self._sim, self._mwd = sim, mwd
+        out = sim.outputs()
+        self._commit(out, mwd.step(self._time, out["tool_face"]))
+
+    def _commit(self, out: dict[str, Any], tool_face_mwd: float) -> None:
+        for name, _, _ in self.OUTPUTS:
+            if name in out:
+                setattr(self, name, float(out[name]))
+        self.tool_face_mwd = float(tool_face_mwd)
+        self.static_hook_load = float(self._sim.static_hook_load_n)
+        self.on_bottom = bool(out["on_bottom"])
+
+    # ------------------------------------------------------------------ stepping
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        return step(self, current_time, step_size, self._advance)
+
+    def _advance(self, current_time: float, step_size: float) -> None:
+        finite_inputs((name, getattr(self, name)) for name, _, _ in self.INPUTS)
+        if self.pump_flow < 0.0:
+            raise FmuError(f"input pump_flow must be >= 0 (no reverse circulation "
+                           f"through the motor), got {self.pump_flow!r}")
+        from drillsim.errors import SimulationError
+
+        try:
+            out = self._sim.step(float(self.hook_load), float(self.top_drive_torque),
+                                 float(self.pump_flow), step_size)
+        except SimulationError as exc:
+            if not self.SPOILT_BY_FAILURE:  # the state was restored; the inputs are the problem
+                raise FmuError(str(exc)) from None
+            self._failure = (f"{exc}; restore an earlier state (fmi2SetFMUstate) or "
+                             "re-instantiate to go on")
+            raise FmuError(self._failure) from None
+        self._commit(out, self._mwd.step(current_time + step_size, out["tool_face"]))
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict[str, Any]:
+        inner = None
+        if self._ready:
+            inner = {"sim": self._sim.get_state(), "mwd": self._mwd.get_state()}
+        names = (tuple(n for n, _, _ in self.INPUTS) + tuple(n for n, _, _ in self.OUTPUTS)
+                 + tuple(n for n, _ in self.BOOLEAN_OUTPUTS))
+        return capture(self, names, inner)
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        def restore_inner(inner: dict[str, Any]) -> None:
+            self._sim.set_state(inner["sim"])
+            self._mwd.set_state(inner["mwd"])
+
+        restore(self, state, restore_inner)
