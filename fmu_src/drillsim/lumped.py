@@ -51,6 +51,7 @@ from .case import Case
 from .errors import DrillsimError, SimulationError
 from .model import Model, model_from
 from .rop_table import DEFAULT_TABLE, RopTable, load_rop_table
+from .simulator import plan_step
 from .torque_drag import node_normal_forces, stribeck_mu
 from .units import FTLBF, PSI, RPM, G
 
@@ -365,17 +366,8 @@ class LumpedSimulation:
     def step(self, hook_load_n: float, top_drive_torque_nm: float, pump_flow_m3_s: float = 0.0,
              duration_s: float | None = None) -> dict[str, Any]:
         """Hold the inputs for ``duration_s`` (default one internal step); return outputs."""
-        for name, value in (("hook_load", hook_load_n), ("top_drive_torque", top_drive_torque_nm),
-                            ("pump_flow", pump_flow_m3_s)):
-            if not math.isfinite(value):
-                raise DrillsimError(f"input must be finite, got {value}", where=name)
-        if pump_flow_m3_s < 0:
-            raise DrillsimError(f"must be >= 0 (no reverse circulation through the motor), got "
-                                f"{pump_flow_m3_s}", where="pump_flow")
-        duration = self.dt if duration_s is None else float(duration_s)
-        if not (duration > 0 and math.isfinite(duration)):
-            raise DrillsimError(f"step duration must be > 0, got {duration_s}", where="duration")
-        n_steps = max(1, math.ceil(duration / self.dt - 1e-9))
+        duration, n_steps = plan_step(hook_load_n, top_drive_torque_nm, pump_flow_m3_s,
+                                      duration_s, self.dt)
         h = duration / n_steps
         disc = self._discrete(h)
         no_load = (self.motor.speed_per_flow * pump_flow_m3_s

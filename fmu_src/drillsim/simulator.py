@@ -115,6 +115,27 @@ def _copy_rows(buf: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: 
         buf[4, i], buf[5, i], buf[6, i], buf[7, i] = e[i], f[i], g[i], h[i]
 
 
+def plan_step(hook_load_n: float, top_drive_torque_nm: float, pump_flow_m3_s: float,
+              duration_s: float | None, dt: float) -> tuple[float, int]:
+    """Check a plant step's inputs and split it into internal steps (both plants' ``step``).
+
+    The inputs must be finite, the pump flow [m³/s] >= 0 (no reverse circulation through the
+    motor); ``duration_s`` [s] defaults to the internal step ``dt`` [s]. Returns the duration
+    [s] and the number of equal internal steps, each at most ``dt`` (to 1e-9 relative).
+    """
+    for name, value in (("hook_load", hook_load_n), ("top_drive_torque", top_drive_torque_nm),
+                        ("pump_flow", pump_flow_m3_s)):
+        if not math.isfinite(value):
+            raise DrillsimError(f"input must be finite, got {value}", where=name)
+    if pump_flow_m3_s < 0:
+        raise DrillsimError(f"must be >= 0 (no reverse circulation through the motor), got "
+                            f"{pump_flow_m3_s}", where="pump_flow")
+    duration = dt if duration_s is None else float(duration_s)
+    if not (duration > 0 and math.isfinite(duration)):
+        raise DrillsimError(f"step duration must be > 0, got {duration_s}", where="duration")
+    return duration, max(1, math.ceil(duration / dt - 1e-9))
+
+
 class Simulation:
     """A drill string started from static equilibrium (hanging in the block, top node held)."""
 
@@ -225,17 +246,8 @@ class Simulation:
         Raises SimulationError at the first bad internal step (non-finite state, runaway
         energy, beyond the elastic limit, or a run of non-converged steps a finer dt cures),
         naming it; the state is then that at the end of the last good internal step."""
-        for name, value in (("hook_load", hook_load_n), ("top_drive_torque", top_drive_torque_nm),
-                            ("pump_flow", pump_flow_m3_s)):
-            if not math.isfinite(value):
-                raise DrillsimError(f"input must be finite, got {value}", where=name)
-        if pump_flow_m3_s < 0:
-            raise DrillsimError(f"must be >= 0 (no reverse circulation through the motor), got "
-                                f"{pump_flow_m3_s}", where="pump_flow")
-        duration = self.dt if duration_s is None else float(duration_s)
-        if not (duration > 0 and math.isfinite(duration)):
-            raise DrillsimError(f"step duration must be > 0, got {duration_s}", where="duration")
-        n_steps = max(1, math.ceil(duration / self.dt - 1e-9))
+        duration, n_steps = plan_step(hook_load_n, top_drive_torque_nm, pump_flow_m3_s,
+                                      duration_s, self.dt)
         dt = duration / n_steps
         motor = self.model.motor
         no_load = motor.speed_per_flow * pump_flow_m3_s if motor is not None else 0.0
