@@ -59,7 +59,7 @@ ROTATE_RPM = 60.0
 STOP_ROTATION_S = 60.0
 SETPOINT_S = 120.0
 OFF_BOTTOM_FT = 3.0
-STUDY_DT_S = 0.005
+STUDY_DT_S = 0.0025  # 5 ms does not converge everywhere while sliding at 8,000 ft (guard)
 
 
 @dataclass(frozen=True)
@@ -206,6 +206,7 @@ def run_scenario(sc: Scenario, tuning: dict[str, float], *, case: Case | None = 
 #: the simulator's tuning with move-and-wait as well.
 RUNS = (("identified", "predictor"), ("analytical", "predictor"), ("operator", "predictor"),
         ("identified", "wait"))
+COLORS = {"identified": "tab:blue", "analytical": "tab:orange", "operator": "tab:green"}
 KPI_COLUMNS = ("time_to_orient_s", "tool_face_error_mean_deg", "tool_face_error_std_deg",
                "within_15_deg_pct", "within_30_deg_pct", "sliding_rop_ft_per_h",
                "corrections", "moves")
@@ -279,14 +280,19 @@ def plot_comparison(rows: Sequence[dict[str, Any]], path: Any) -> None:
                 continue
             t, e, _ = zip(*r["trace"], strict=True)
             style = "-" if r["law"] == "predictor" else ":"
-            ax.plot(t, e, style, lw=1.1, label=f"{r['tuning']} ({r['law']})")
+            ax.plot(t, e, style, lw=1.1, color=COLORS[r["tuning"]],
+                    label=f"{r['tuning']} ({r['law']})")
         for band in (-15.0, 15.0):
             ax.axhline(band, color="k", lw=0.6, ls="--")
         ax.set_ylim(-120, 120)
         ax.set_ylabel("tool-face error [deg]")
         ax.set_title(name, fontsize=10)
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, ncol=4, loc="upper right")
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=COLORS[tn], ls="-" if law == "predictor" else ":",
+                      label=f"{tn} ({law})") for tn, law in RUNS]
+    axes[0, 0].legend(handles=handles, fontsize=7, ncol=4, loc="upper right")
     axes[-1, 0].set_xlabel("time [s] (set point and run to bottom at 120 s)")
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))

@@ -696,6 +696,12 @@ def standard_systems(fmu_dir: str | Path, out_dir: str | Path, step: float = 0.0
         "ToolFaceController.dead_time": dead_time,
         "ToolFaceController.time_constant": time_constant,
         "ToolFaceController.mwd_latency": case.values["mwd"]["latency_s"],
+        "ToolFaceController.mwd_update_period": case.values["mwd"]["update_period_s"],
+        "ToolFaceController.plant_gain": case.values["controllers"]["tool_face_plant_gain"],
+        "ToolFaceController.phase_margin":
+            case.values["controllers"]["tool_face_phase_margin_deg"],
+        "ToolFaceController.predictor":
+            case.values["controllers"]["tool_face_law"] == "predictor",
         "DrillString.mwd_update_period": case.values["mwd"]["update_period_s"],
         "DrillString.mwd_latency": case.values["mwd"]["latency_s"],
     }
