@@ -433,6 +433,27 @@ PLANT_INPUTS = (
     ("top_drive_torque", "N.m", "torque the top-drive motor puts on the string (clockwise +)"),
     ("pump_flow", "m3/s", "mud flow through the motor (>= 0)"),
 )
+#: The plant's Real outputs ``(name, SI unit, description)`` (DrillString's descriptions).
+PLANT_OUTPUTS = (
+    ("tool_face", "deg", "motor-bend orientation now, [0, 360)"),
+    ("tool_face_mwd", "deg", "tool face as the MWD reports it: sampled and late"),
+    ("wob", "N", "weight on bit"),
+    ("tob", "N.m", "torque on bit"),
+    ("surface_torque", "N.m", "torque in the top of the string (torque sub)"),
+    ("hook_load_measured", "N", "axial force at the top of the string (hook-load sensor)"),
+    ("top_drive_speed", "rad/s", "top-drive speed (clockwise +)"),
+    ("top_drive_angle", "rad", "top-drive angle, unwrapped"),
+    ("block_velocity", "m/s", "block velocity, positive downward"),
+    ("block_position", "m", "block position, positive downward"),
+    ("bit_speed", "rad/s", "bit speed over ground (string + motor)"),
+    ("bit_depth", "m", "measured depth of the bit"),
+    ("hole_depth", "m", "measured depth of the hole"),
+    ("rop", "m/s", "rate the hole deepens"),
+    ("motor_differential_pressure", "Pa", "mud-motor differential pressure"),
+    ("motor_speed", "rad/s", "motor rotor speed relative to the housing"),
+    ("static_hook_load", "N", "hook load holding the string at rest (block included); "
+                              "a bias for the hoist controller"),
+)
 #: The plant's Boolean outputs ``(name, description)``.
 PLANT_BOOLEAN_OUTPUTS = (("on_bottom", "bit in contact with the hole bottom"),)
 #: The MWD parameters after ``internal_step`` ``(name, SI unit, default, description)``.
@@ -441,6 +462,14 @@ PLANT_MWD_PARAMETERS = (
     ("mwd_latency", "s", 5.0, "delay before an MWD update arrives at surface"),
     ("tool_face_offset", "deg", 0.0, "scribe offset"),
 )
+
+
+def plant_outputs(descriptions: Mapping[str, str]) -> tuple[tuple[str, str, str], ...]:
+    """PLANT_OUTPUTS with the ``descriptions`` of some outputs (by name) replaced."""
+    unknown = set(descriptions) - {name for name, _, _ in PLANT_OUTPUTS}
+    if unknown:
+        raise ValueError(f"not plant outputs: {sorted(unknown)}")
+    return tuple((name, unit, descriptions.get(name, desc)) for name, unit, desc in PLANT_OUTPUTS)
 
 
 def plant_units(*tables: Iterable[tuple[Any, ...]]) -> dict[str, str]:

@@ -31,26 +31,14 @@ MODEL = "LumpedDrillString"
 
 # DrillString.fmu's ports (drillstring_fmu.py); tests check that both FMUs declare the same.
 INPUTS = common.PLANT_INPUTS
-OUTPUTS = (
-    ("tool_face", "deg", "motor-bend orientation (BHA angle) now, [0, 360)"),
-    ("tool_face_mwd", "deg", "tool face as the MWD reports it: sampled and late"),
-    ("wob", "N", "weight on bit"),
-    ("tob", "N.m", "torque on bit (velocity-dependent law, MODEL §5)"),
-    ("surface_torque", "N.m", "torque between top drive and string (torque sub)"),
-    ("hook_load_measured", "N", "axial force between block and string (hook-load sensor)"),
-    ("top_drive_speed", "rad/s", "top-drive speed (clockwise +)"),
-    ("top_drive_angle", "rad", "top-drive angle, unwrapped"),
-    ("block_velocity", "m/s", "block velocity, positive downward"),
-    ("block_position", "m", "block position, positive downward"),
-    ("bit_speed", "rad/s", "bit speed over ground (BHA + motor)"),
-    ("bit_depth", "m", "measured depth of the bit"),
-    ("hole_depth", "m", "measured depth of the hole"),
-    ("rop", "m/s", "rate the hole deepens (ROP table)"),
-    ("motor_differential_pressure", "Pa", "mud-motor differential pressure"),
-    ("motor_speed", "rad/s", "motor rotor speed relative to the housing"),
-    ("static_hook_load", "N", "hook load holding the string at rest (block included); "
-                              "a bias for the hoist controller"),
-)
+OUTPUTS = common.plant_outputs({
+    "tool_face": "motor-bend orientation (BHA angle) now, [0, 360)",
+    "tob": "torque on bit (velocity-dependent law, MODEL §5)",
+    "surface_torque": "torque between top drive and string (torque sub)",
+    "hook_load_measured": "axial force between block and string (hook-load sensor)",
+    "bit_speed": "bit speed over ground (BHA + motor)",
+    "rop": "rate the hole deepens (ROP table)",
+})
 BOOLEAN_OUTPUTS = common.PLANT_BOOLEAN_OUTPUTS
 PARAMETERS = (
     ("internal_step", "s", 1e-3, "integration step inside one communication step"),

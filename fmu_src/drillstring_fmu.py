@@ -31,26 +31,7 @@ common.preload_native_libraries("scipy.linalg", "numba")  # see there: exit-time
 DEFAULT_CASE = "appalachia"
 
 INPUTS = common.PLANT_INPUTS
-OUTPUTS = (
-    ("tool_face", "deg", "motor-bend orientation now, [0, 360)"),
-    ("tool_face_mwd", "deg", "tool face as the MWD reports it: sampled and late"),
-    ("wob", "N", "weight on bit"),
-    ("tob", "N.m", "torque on bit"),
-    ("surface_torque", "N.m", "torque in the top of the string (torque sub)"),
-    ("hook_load_measured", "N", "axial force at the top of the string (hook-load sensor)"),
-    ("top_drive_speed", "rad/s", "top-drive speed (clockwise +)"),
-    ("top_drive_angle", "rad", "top-drive angle, unwrapped"),
-    ("block_velocity", "m/s", "block velocity, positive downward"),
-    ("block_position", "m", "block position, positive downward"),
-    ("bit_speed", "rad/s", "bit speed over ground (string + motor)"),
-    ("bit_depth", "m", "measured depth of the bit"),
-    ("hole_depth", "m", "measured depth of the hole"),
-    ("rop", "m/s", "rate the hole deepens"),
-    ("motor_differential_pressure", "Pa", "mud-motor differential pressure"),
-    ("motor_speed", "rad/s", "motor rotor speed relative to the housing"),
-    ("static_hook_load", "N", "hook load holding the string at rest (block included); "
-                              "a bias for the hoist controller"),
-)
+OUTPUTS = common.PLANT_OUTPUTS
 BOOLEAN_OUTPUTS = common.PLANT_BOOLEAN_OUTPUTS
 PARAMETERS = (
     ("internal_step", "s", 1e-3, "Newmark step inside one communication step"),
