@@ -9,8 +9,10 @@ Nothing here is physics or a control law; those live in ``drillsim``.
 
 Why the pieces look the way they do (pythonfmu 0.7.0):
 
-- The slave class must be written ``class Name(Fmi2Slave):`` literally (the C++ loader finds
-  it with a regular expression), so the shared behaviour is functions, not a base class.
+- The slave class must name ``Fmi2Slave`` as its last base in its own ``class`` line (the
+  builder finds it with a regular expression), so the shared behaviour is functions and
+  mixins listed before it: ``class Name(common.SlaveBasics, Fmi2Slave)``,
+  ``class Name(common.PlantSlave, Fmi2Slave)``.
 - A Python exception in any FMI call becomes fmi2Fatal. The slaves catch everything, log an
   fmi2Error message and return ``False`` from ``do_step`` (fmi2Discard). An error during
   initialization cannot change the status of fmi2ExitInitializationMode without being fatal,
