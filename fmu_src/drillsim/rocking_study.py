@@ -164,12 +164,12 @@ def slide_at_hook_load(case: Case | str, surface_weight_lbf: float, turns_each_w
 
 #: Swing each way [rev] and surface weights [lbf] of :func:`study_rocking`.
 STUDY_TURNS = (0.0, 0.25, 0.5, 1.0, 2.0)
-STUDY_SURFACE_WEIGHTS_LBF = (10000.0, 16000.0)
+STUDY_SURFACE_WEIGHTS_LBF = (10000.0, 14000.0, 16000.0)
 STUDY_CASE = "slide_lateral"
 STUDY_COLUMNS = ("surface_weight_klbf", "turns_each_way", "wob_klbf", "rop_ft_per_h",
                  "tool_face_swing_deg", "tool_face_error_mean_deg", "tool_face_error_std_deg",
                  "surface_torque_amplitude_ftlbf", "motor_dp_psi", "hook_load_klbf",
-                 "error")
+                 "hook_input_klbf", "error")
 
 
 def study_point(surface_weight_lbf: float, turns: float) -> dict[str, Any]:
@@ -271,7 +271,7 @@ def study_rocking(folder: Path, ctx: Any) -> Any:
     atomic_write(png, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
 
-    low, high = STUDY_SURFACE_WEIGHTS_LBF
+    low, mid, high = STUDY_SURFACE_WEIGHTS_LBF
     holds = [n for n in STUDY_TURNS if n > 0 and get(low, n, "tool_face_swing_deg") < 10.0]
     deep = [n for n in STUDY_TURNS if n > 0 and reach[n] >= bit_ft - 1.0]
     obs = [f"At {low / 1000:g} klbf surface weight: plain sliding WOB "
@@ -279,6 +279,11 @@ def study_rocking(folder: Path, ctx: Any) -> Any:
            f" ft/h; rocking ½ turn each way WOB {_fmt(get(low, 0.5, 'wob_klbf'), 2)} klbf, ROP "
            f"{_fmt(get(low, 0.5, 'rop_ft_per_h'))} ft/h, tool-face swing "
            f"{_fmt(get(low, 0.5, 'tool_face_swing_deg'))}°.",
+           f"At {mid / 1000:g} klbf: plain WOB {_fmt(get(mid, 0.0, 'wob_klbf'), 2)} klbf, ROP "
+           f"{_fmt(get(mid, 0.0, 'rop_ft_per_h'))} ft/h; ¼ turn each way WOB "
+           f"{_fmt(get(mid, 0.25, 'wob_klbf'), 2)} klbf, ROP "
+           f"{_fmt(get(mid, 0.25, 'rop_ft_per_h'))} ft/h, tool-face swing "
+           f"{_fmt(get(mid, 0.25, 'tool_face_swing_deg'))}°.",
            f"At {high / 1000:g} klbf: plain WOB {_fmt(get(high, 0.0, 'wob_klbf'), 2)} klbf, ROP "
            f"{_fmt(get(high, 0.0, 'rop_ft_per_h'))} ft/h; with rocking the WOB "
            + ", ".join(f"{_fmt(get(high, n, 'wob_klbf'), 2)}" for n in STUDY_TURNS[1:])
@@ -292,11 +297,19 @@ def study_rocking(folder: Path, ctx: Any) -> Any:
            "Why rocking works here: where a contact slides tangentially at r·θ̇ ≫ u̇ its "
            "friction force turns tangential and its axial drag falls as u̇/|v|, so the rocked "
            "upper string stops robbing weight from the bit."]
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        obs.append(f"{len(failed)} point(s) did not run (see the error column): "
+                   + "; ".join(f"{r['surface_weight_klbf']:g} klbf, {r['turns_each_way']:g} "
+                               f"turns: {str(r['error'])[:160]}" for r in failed))
     checks = [
         ("rocking (½ turn each way) raises the WOB at the bit at the lower surface weight",
          get(low, 0.5, "wob_klbf") > get(low, 0.0, "wob_klbf") + 0.3),
         ("rocking (½ turn each way) raises the sliding ROP at the lower surface weight",
          get(low, 0.5, "rop_ft_per_h") > get(low, 0.0, "rop_ft_per_h") + 15.0),
+        ("rocking (¼ turn each way) raises the WOB and the ROP at the middle surface weight",
+         get(mid, 0.25, "wob_klbf") > get(mid, 0.0, "wob_klbf") + 0.5
+         and get(mid, 0.25, "rop_ft_per_h") > get(mid, 0.0, "rop_ft_per_h") + 25.0),
         ("½ turn each way keeps the tool face (swing < 10°)", 0.5 in holds),
         ("a swing whose static reach passes the bit swings the tool face (> 45°)",
          bool(deep) and all(get(low, n, "tool_face_swing_deg") > 45.0 for n in deep)),
