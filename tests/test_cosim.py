@@ -430,7 +430,7 @@ def real_systems(tmp_path_factory) -> Path:
     ssp_dir = tmp_path_factory.mktemp("ssp")
     paths = standard_systems(fmu_dir, ssp_dir)
     assert [p.name for p in paths] == ["rotary_step.ssp", "drill_ahead.ssp",
-                                       "slide_toolface.ssp"]
+                                       "slide_toolface.ssp", "slide_rocking.ssp"]
     return ssp_dir
 
 

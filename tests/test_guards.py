@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 
 import numpy as np
 import pytest
@@ -153,7 +154,8 @@ def test_a_time_step_the_case_cannot_support() -> None:
     finer dt). The error names the time, the contacts still changing and the dt; the default
     60 iterations run the same inputs."""
     case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.1})
-    sim = Simulation(case.with_overrides({"solver.max_iterations": 5}))
+    sim = Simulation(case.with_overrides({"solver.max_iterations": 5,
+                                          "solver.refine_nonconverged": False}))
     with pytest.warns(UserWarning, match="keeps cycling"), pytest.raises(SimulationError) as err:
         _rock(sim, 150, 0.1)
     msg = str(err.value)
@@ -182,3 +184,33 @@ def test_cycling_that_no_dt_cures_is_a_warning_not_an_error() -> None:
     diag = sim.diagnostics()
     assert diag["chatter_runs"] >= 1 and diag["nonconverged_steps"] > 100
     assert _finite(sim.outputs())
+
+
+def test_by_default_a_run_a_finer_dt_cures_is_taken_at_that_dt() -> None:
+    """The same rocking as above, refinement on (the default): where strict mode stops, the
+    run goes on; the steps of the cured run are taken at the finer dt (counted, one
+    warning), the outputs stay finite, and a rollback inside a refined window repeats the
+    steps bit for bit (the window is part of the state)."""
+    case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.1,
+                                                     "solver.max_iterations": 5})
+    sim = Simulation(case)
+    hook = sim.static_hook_load_n
+    rollback = None
+    with pytest.warns(UserWarning, match="taken at dt") as record:
+        for k in range(150):
+            if rollback is None and sim.refine_left > 0:
+                rollback = (k, sim.get_state())
+            sim.step(hook - 3e4 * math.sin(0.3 * k), 12000.0 * math.sin(0.05 * k), 0.0, 0.1)
+    assert sum("taken at dt" in str(w.message) for w in record) == 1
+    assert sim.diagnostics()["refined_steps"] > 0
+    assert _finite(sim.outputs())
+    assert rollback is not None
+    k0, state = rollback
+    assert state["refine_left"] > 0 and state["refine_level"] in (1, 2, 3)
+    again = Simulation(case)
+    again.set_state(state)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for k in range(k0, 150):
+            again.step(hook - 3e4 * math.sin(0.3 * k), 12000.0 * math.sin(0.05 * k), 0.0, 0.1)
+    assert np.array_equal(again.ut, sim.ut) and np.array_equal(again.ua, sim.ua)

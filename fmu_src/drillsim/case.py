@@ -95,6 +95,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "control_interval_s": Key(0.01, NUM, 1e-4, 10, "controller sample time (PLC scan)"),
         "end_time_s": Key(None, NUM, 0, 1e7, "run length (default: last schedule row + 10 s)"),
         "max_iterations": Key(60, int, 1, 10000, "friction active-set iterations per step"),
+        "refine_nonconverged": Key(True, bool, doc="take a run of non-converged steps at the "
+                                   "finer dt that converges (false: stop with an error)"),
     },
     "controllers": {
         "hoist_bandwidth_rad_s": Key(2.0, NUM, 0.01, 100, "draw-works PI closed-loop bandwidth"),

@@ -63,6 +63,11 @@ STRAIN_LIMIT = 0.01
 #: the run is looked at again at twice, four times, … its length.
 NONCONVERGED_RUN_LIMIT = 25
 CURED_FRACTION = 0.1
+#: With ``solver.refine_nonconverged`` (the default) such a run is not an error: the next
+#: REFINE_SPAN internal steps are each taken as 2^j steps of dt/2^j, the finer dt that
+#: converged (counted in ``diagnostics()["refined_steps"]``, one warning); a run that comes
+#: back is looked at again. ``refine_nonconverged = false`` makes it the error above.
+REFINE_SPAN = 4 * NONCONVERGED_RUN_LIMIT
 
 
 class _Factored:
@@ -167,6 +172,11 @@ class Simulation:
         self.nc_run = 0  # non-converged internal steps in a row, up to now
         self.nc_check = NONCONVERGED_RUN_LIMIT  # run length of the next look at nc_run
         self.chatter_runs = 0
+        self.refine = bool(case.value("solver", "refine_nonconverged"))
+        self.refine_left = 0  # internal steps still to take at dt / 2**refine_level
+        self.refine_level = 0
+        self.refined_steps = 0
+        self._cure_level = 0
         self._snap_buf = np.empty((8, self.n))
         self._static_equilibrium()
         self._fill_params()
@@ -244,8 +254,10 @@ class Simulation:
         """Hold the inputs for ``duration_s`` (default one internal step) and return outputs.
 
         Raises SimulationError at the first bad internal step (non-finite state, runaway
-        energy, beyond the elastic limit, or a run of non-converged steps a finer dt cures),
-        naming it; the state is then that at the end of the last good internal step."""
+        energy, beyond the elastic limit, or — with ``solver.refine_nonconverged = false`` —
+        a run of non-converged steps a finer dt cures), naming it; the state is then that at
+        the end of the last good internal step. By default such a run is taken at the finer
+        dt instead (``REFINE_SPAN``)."""
         duration, n_steps = plan_step(hook_load_n, top_drive_torque_nm, pump_flow_m3_s,
                                       duration_s, self.dt)
         dt = duration / n_steps
@@ -254,6 +266,9 @@ class Simulation:
         loads = (float(hook_load_n), float(top_drive_torque_nm), no_load)
         self._refresh_geometry()
         start = self._snapshot(self._snap_buf)
+        if self.refine_left > 0:  # inside a refined window: step by step
+            self._replay(start, n_steps, dt, loads)
+            return self.outputs()
         nonconv = self.sc[kn.S_NONCONV]
         status = self._advance(n_steps, dt, loads)
         fresh = int(self.sc[kn.S_NONCONV] - nonconv)
@@ -339,6 +354,18 @@ class Simulation:
             before = self._snapshot()
             t0, run0 = self.time, run
             nonconv = self.sc[kn.S_NONCONV]
+            if self.refine_left > 0:
+                status = self._refined_step(dt, loads)
+                reason = "non-finite state" if status != 0 else self._check(before, loads, dt)
+                run, self.nc_check = 0, NONCONVERGED_RUN_LIMIT
+                if reason is not None:
+                    self._restore(before)
+                    self.nc_run = run0
+                    raise SimulationError(
+                        f"internal step {k + 1} of {n_steps} from t = {t0:.6f} s (dt = "
+                        f"{dt:.3g} s, refined to {dt / 2 ** self.refine_level:.3g} s): "
+                        f"{reason} ({inputs})")
+                continue
             status = self._advance(1, dt, loads)
             reason = "non-finite state" if status != 0 else self._check(before, loads, dt)
             if reason is None and self.sc[kn.S_NONCONV] > nonconv:
@@ -349,6 +376,12 @@ class Simulation:
                     if reason is None:  # no dt cures it: carry on, look again twice as late
                         self.nc_check *= 2
                         self._advance(1, dt, loads)
+                    elif self.refine:  # a finer dt cures it: take the next steps at that dt
+                        self._start_refinement(t0, dt, reason)
+                        status = self._refined_step(dt, loads)
+                        reason = ("non-finite state" if status != 0
+                                  else self._check(before, loads, dt))
+                        run, self.nc_check = 0, NONCONVERGED_RUN_LIMIT
             elif reason is None:
                 run, self.nc_check = 0, NONCONVERGED_RUN_LIMIT
             if reason is not None:
@@ -362,6 +395,23 @@ class Simulation:
             self._restore(start)
             raise SimulationError(f"step from t = {self.time:.6f} s over {dt * n_steps:.6g} s: "
                                   f"{reason} ({inputs})")
+
+    def _start_refinement(self, t0: float, dt: float, reason: str) -> None:
+        self.refine_level = self._cure_level
+        self.refine_left = REFINE_SPAN
+        if self.refined_steps == 0:
+            warnings.warn(f"t = {t0:.6f} s: {reason.split(': the case cannot')[0]}; the next "
+                          f"{REFINE_SPAN} internal steps are taken at dt = "
+                          f"{dt / 2 ** self.refine_level:.3g} s, where it converges (again "
+                          "whenever it recurs; diagnostics: refined_steps)", stacklevel=5)
+
+    def _refined_step(self, dt: float, loads: tuple[float, float, float]) -> int:
+        """One internal step of ``dt`` as 2^level steps of dt/2^level."""
+        j = self.refine_level
+        status = self._advance(2 ** j, dt / 2 ** j, loads)
+        self.refine_left -= 1
+        self.refined_steps += 1
+        return status
 
     def _unsupported_step(self, dt: float, loads: tuple[float, float, float], t0: float,
                           run: int) -> str | None:
@@ -401,6 +451,7 @@ class Simulation:
             if (self._advance(span * 2 ** j, dt / 2 ** j, loads) == 0
                     and self.sc[kn.S_NONCONV] - nonconv <= CURED_FRACTION * span * 2 ** j):
                 suggestion = f"try solver.dt_s <= {dt / 2 ** j:.3g} s"
+                self._cure_level = j
                 break
         self._restore(before)
         if suggestion is None:
@@ -483,6 +534,7 @@ class Simulation:
         return {"max_iterations": float(self.sc[kn.S_ITER_MAX]),
                 "nonconverged_steps": float(self.sc[kn.S_NONCONV]),
                 "chatter_runs": float(self.chatter_runs),
+                "refined_steps": float(self.refined_steps),
                 "steps": float(self.sc[kn.S_STEPS])}
 
     # ------------------------------------------------------------------ state
@@ -492,6 +544,7 @@ class Simulation:
         state["stick"] = self.stick.astype(int).tolist()
         state["n"] = self.n
         state["nc_run"], state["nc_check"] = self.nc_run, self.nc_check
+        state["refine_left"], state["refine_level"] = self.refine_left, self.refine_level
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -504,6 +557,8 @@ class Simulation:
         self.stick[:] = np.asarray(state["stick"], dtype=np.int8)
         self.nc_run = int(state.get("nc_run", 0))
         self.nc_check = int(state.get("nc_check", NONCONVERGED_RUN_LIMIT))
+        self.refine_left = int(state.get("refine_left", 0))
+        self.refine_level = int(state.get("refine_level", 0))
         self._set_geometry(self.md_ref + self.u_geometry)
 
     def energy(self) -> dict[str, float]:

@@ -59,7 +59,7 @@ ROTATE_RPM = 60.0
 STOP_ROTATION_S = 60.0
 SETPOINT_S = 120.0
 OFF_BOTTOM_FT = 3.0
-STUDY_DT_S = 0.0025  # 5 ms does not converge everywhere while sliding at 8,000 ft (guard)
+STUDY_DT_S = 0.005
 
 
 @dataclass(frozen=True)
