@@ -1,5 +1,6 @@
-"""Build the drillsim FMUs (FMI 2.0 co-simulation, pythonfmu): DrillString, HoistPI,
-TopDrivePI, ToolFaceController and Schedule.
+"""Build the drillsim FMUs (FMI 2.0 co-simulation, pythonfmu): the plants DrillString and
+LumpedDrillString (the SCADA 4-DOF baseline), and the blocks HoistPI, TopDrivePI,
+ToolFaceController, TorqueRocking and Schedule.
 
     python build_fmu.py [--out build/fmu] [--case appalachia]
 
@@ -157,7 +158,7 @@ def build_one(name: str, out_dir: Path, project_files: list[Path]) -> Path:
 
 
 def build_all(out_dir: str | Path = DEFAULT_OUT, case: str | None = None) -> list[Path]:
-    """Build all five FMUs into ``out_dir``; returns their paths. ``case``: the default case
+    """Build every FMU of ``SLAVES`` into ``out_dir``; returns their paths. ``case``: the default case
     (bundled name or path) the parameters default to."""
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)

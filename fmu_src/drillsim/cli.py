@@ -192,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_examples)
 
     p = sub.add_parser("build-fmu", help="build the FMUs (as python build_fmu.py) and the "
-                       "standard SSP systems (rotary_step, drill_ahead, slide_toolface)")
+                       "standard SSP systems (rotary_step, drill_ahead, slide_toolface, "
+                       "slide_rocking)")
     p.add_argument("--out", default="build/fmu", help="output folder (default build/fmu)")
     p.add_argument("--no-systems", action="store_true",
                    help="only the FMUs, not the standard SSP systems in OUT/systems")
