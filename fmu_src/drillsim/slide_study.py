@@ -6,15 +6,17 @@ simulator's T_d and τ orient and hold better than one tuned the SCADA way?
 ==========  ===============================================================================
 0 s         rotate at 60 rpm off bottom, motor at ``flow_gpm``
 60 s        stop rotation (the top drive is held still)
-120 s       tool-face set point: the tool face at 120 s plus ``offset_deg`` (90°), wrapped;
-            go to bottom at ``rop_ft_per_h[0]`` (on bottom 3 ft later) and slide
+90 s        go to bottom at ``rop_ft_per_h[0]`` (3 ft: on bottom at about 360 s) and slide
+420 s       tool-face set point: the tool face then plus ``offset_deg`` (90°), wrapped
 then        ROP set-point steps every ``step_s`` (WOB steps: reactive-torque disturbances)
 ==========  ===============================================================================
 
-The controller orients while the string runs to bottom, as the field does (orienting while
-lowering or reciprocating): with the string at rest off bottom, Coulomb friction traps any
-move smaller than the twist left by rotation plus about a turn (the position tests of
-``docs/validation.md``), and the tool face would not answer a 90° move at all.
+The controller orients on bottom, sliding, with the motor drilling. Off bottom with the string
+at rest, Coulomb friction traps any move smaller than the twist left by rotation plus about
+a turn (the position tests of ``docs/validation.md``), so a 90° move does not reach the
+tool face at all. While the string runs to bottom, the plant is faster and K is nearer 1
+than in the sliding plant every tuning is made for, and every tuning overshoots: one
+(K, T_d, τ) cannot serve both phases.
 
 The draw-works PI is tuned for the bit as in :func:`drillsim.slide_test.slide_step_test`;
 MWD update period ``mwd_period_s`` (20–90 s) and latency ``latency_s``.
@@ -57,7 +59,8 @@ TUNINGS = ("identified", "analytical", "operator")
 FIELD_TAU = ((5000.0, 8.0), (8000.0, 20.0))
 ROTATE_RPM = 60.0
 STOP_ROTATION_S = 60.0
-SETPOINT_S = 120.0
+GO_TO_BOTTOM_S = 90.0
+SETPOINT_S = 420.0
 OFF_BOTTOM_FT = 3.0
 STUDY_DT_S = 0.005
 
@@ -110,7 +113,8 @@ def field_time_constant_s(md_ft: float) -> float:
 def scenario_case(sc: Scenario, *, target_deg: float | None = None) -> Case:
     """The scenario as a case with its schedule; the tool-face controller's T_d/τ unset.
 
-    ``target_deg`` None: found by running the first 120 s (the tool face then + offset)."""
+    ``target_deg`` None: found by running up to the set-point time (the tool face then +
+    offset)."""
     from .slide_test import bit_damper_n_s_per_m
     from .units import GPM
 
@@ -120,7 +124,8 @@ def scenario_case(sc: Scenario, *, target_deg: float | None = None) -> Case:
     kp = bit_damper_n_s_per_m(probe, sc.flow_gpm * GPM)
     q = sc.flow_gpm
     rows: list[list[float]] = [[0.0, 0.0, ROTATE_RPM, q, math.nan],
-                               [STOP_ROTATION_S, 0.0, 0.0, q, math.nan]]
+                               [STOP_ROTATION_S, 0.0, 0.0, q, math.nan],
+                               [GO_TO_BOTTOM_S, sc.rop_ft_per_h[0], 0.0, q, math.nan]]
     common = {"well.hole_depth_ft": bit_ft + OFF_BOTTOM_FT,
               "controllers.hoist_kp": kp, "controllers.hoist_ti_s": 1.0,
               "mwd.update_period_s": sc.mwd_period_s, "mwd.latency_s": sc.latency_s,
@@ -293,7 +298,8 @@ def plot_comparison(rows: Sequence[dict[str, Any]], path: Any) -> None:
     handles = [Line2D([], [], color=COLORS[tn], ls="-" if law == "predictor" else ":",
                       label=f"{tn} ({law})") for tn, law in RUNS]
     axes[0, 0].legend(handles=handles, fontsize=7, ncol=4, loc="upper right")
-    axes[-1, 0].set_xlabel("time [s] (set point and run to bottom at 120 s)")
+    axes[-1, 0].set_xlabel(f"time [s] (on bottom from about 360 s, set point at "
+                           f"{SETPOINT_S:g} s)")
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))
     plt.close(fig)
@@ -372,9 +378,10 @@ def study_slide_control(folder: Any, ctx: Any) -> Any:
     return Report(
         "slide_control", "Tool-face control while sliding: simulator tuning vs SCADA tuning",
         "`drillsim slide-study`: on each scenario (Appalachia at 5,000 / 6,500 / 8,000 ft, "
-        "Groundbirch E4-15 at the heel) rotate off bottom, stop, set a tool face 90° away, run "
-        "to bottom at 40 ft/h and slide with ROP steps 40 → 70 → 40 ft/h (WOB and "
-        "reactive-torque steps), MWD every 20–90 s with 5 s latency. The tool-face controller "
+        "Groundbirch E4-15 at the heel) rotate off bottom, stop, run to bottom at 40 ft/h and "
+        "slide; at 420 s set a tool face 90° away; slide on with ROP steps 40 → 70 → 40 ft/h "
+        "(WOB and reactive-torque steps), MWD every 20–90 s with 5 s latency (orienting on "
+        "bottom: off bottom, friction traps a 90° move). The tool-face controller "
         "(Smith predictor, designed for a 60° phase margin) is tuned with (a) the simulator's "
         "sliding step test at that depth, (b) the analytical τ of thesis Eq. 57 and the wave "
         "travel time, (c) the operators' hand-tuned τ (CONTROL.md); (a) also with "
