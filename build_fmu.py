@@ -158,8 +158,8 @@ def build_one(name: str, out_dir: Path, project_files: list[Path]) -> Path:
 
 
 def build_all(out_dir: str | Path = DEFAULT_OUT, case: str | None = None) -> list[Path]:
-    """Build every FMU of ``SLAVES`` into ``out_dir``; returns their paths. ``case``: the default case
-    (bundled name or path) the parameters default to."""
+    """Build every FMU of ``SLAVES`` into ``out_dir``; returns their paths. ``case``: the
+    default case (bundled name or path) the parameters default to."""
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     for path in (str(CONTROLLERS), str(FMU_SRC)):  # slave modules import these at build time

@@ -43,13 +43,7 @@ class HoistPI(common.SlaveBasics, Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        defaults = common.load_defaults(self.resources, "HoistPI")
-        self._ctrl: Any = None
-        self._ready = False
-        self._failure: str | None = None
-        self._time = 0.0
-        common.add_inputs(self, INPUTS)
-        common.add_parameters(self, PARAMETERS, defaults)
+        self.begin_block("HoistPI", INPUTS, PARAMETERS)
         self.hook_load = float(self.hook_load_bias)
         common.add_outputs(self, [OUTPUT])  # keeps the value set just above
 

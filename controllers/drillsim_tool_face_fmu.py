@@ -75,13 +75,7 @@ class ToolFaceController(common.SlaveBasics, Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        defaults = common.load_defaults(self.resources, "ToolFaceController")
-        self._ctrl: Any = None
-        self._ready = False
-        self._failure: str | None = None
-        self._time = 0.0
-        common.add_inputs(self, INPUTS)
-        common.add_parameters(self, PARAMETERS, defaults)
+        defaults = self.begin_block("ToolFaceController", INPUTS, PARAMETERS)
         self.max_corrections = int(defaults.get("max_corrections", 2))
         self.register_variable(Integer("max_corrections", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,

@@ -42,13 +42,7 @@ class TopDrivePI(common.SlaveBasics, Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        defaults = common.load_defaults(self.resources, "TopDrivePI")
-        self._ctrl: Any = None
-        self._ready = False
-        self._failure: str | None = None
-        self._time = 0.0
-        common.add_inputs(self, INPUTS)
-        common.add_parameters(self, PARAMETERS, defaults)
+        self.begin_block("TopDrivePI", INPUTS, PARAMETERS)
         self.top_drive_torque = 0.0
         common.add_outputs(self, [OUTPUT])  # keeps the value set just above
 

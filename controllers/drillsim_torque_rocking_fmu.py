@@ -60,13 +60,7 @@ class TorqueRocking(common.SlaveBasics, Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        defaults = common.load_defaults(self.resources, "TorqueRocking")
-        self._ctrl: Any = None
-        self._ready = False
-        self._failure: str | None = None
-        self._time = 0.0
-        common.add_inputs(self, INPUTS)
-        common.add_parameters(self, PARAMETERS, defaults)
+        defaults = self.begin_block("TorqueRocking", INPUTS, PARAMETERS)
         self.enabled = bool(defaults.get("enabled", True))
         self.register_variable(Boolean("enabled", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,

@@ -254,6 +254,20 @@ class SlaveBasics:
                          tolerance: float | None = None) -> None:
         self._time = float(start_time)
 
+    def begin_block(self, model: str, inputs: Iterable[tuple[str, str, str]] = (),
+                    parameters: Iterable[tuple[Any, ...]] = ()) -> dict[str, Any]:
+        """Start a controller block's ``__init__``: the build's defaults for ``model``, the
+        fields every block keeps (law ``_ctrl``, ``_ready``, ``_failure``, ``_time``) and
+        its inputs and Real parameters registered; returns the defaults."""
+        defaults = load_defaults(self.resources, model)  # type: ignore[attr-defined]
+        self._ctrl: Any = None
+        self._ready = False
+        self._failure: str | None = None
+        self._time = 0.0
+        add_inputs(self, inputs)
+        add_parameters(self, parameters, defaults)
+        return defaults
+
 
 # --------------------------------------------------------------------------- the package
 
