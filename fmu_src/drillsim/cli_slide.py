@@ -10,7 +10,7 @@ from pathlib import Path
 from .errors import DrillsimError
 
 UNITS = ("Units: times s, angles deg, ROP ft/h. KPI rules: drillsim.kpi (time to orient: "
-         "first entry into +-15 deg held 60 s; sliding: set point active, WOB >= 500 lbf, "
+         "first entry into +-15 deg held 60 s; sliding: set point active, WOB >= 100 lbf, "
          "|top-drive rpm| <= 15).")
 
 
@@ -89,8 +89,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("runs", nargs="+", metavar="RUN.csv")
     p.add_argument("--band-deg", type=float, default=15.0, help="orient band (default 15)")
     p.add_argument("--hold-s", type=float, default=60.0, help="hold time (default 60)")
-    p.add_argument("--on-bottom-wob-lbf", type=float, default=500.0,
-                   help="sliding needs WOB >= this (default 500)")
+    p.add_argument("--on-bottom-wob-lbf", type=float, default=100.0,
+                   help="sliding needs WOB >= this (default 100)")
     p.add_argument("--max-slide-rpm", type=float, default=15.0,
                    help="sliding needs |top-drive rpm| <= this (default 15)")
     p.set_defaults(func=_cmd_kpi)

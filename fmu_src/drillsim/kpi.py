@@ -9,7 +9,8 @@ Definitions (the exact rules):
 * **Orienting** starts when the tool-face set point first becomes a number (or changes).
   **Time to orient**: from there to the first time |e| ≤ ``band_deg`` (15°) that then holds
   for ``hold_s`` (60 s) without a break; NaN if it never does.
-* **Sliding**: set point active, bit on bottom (WOB ≥ ``on_bottom_wob_lbf``, 500 lbf) and
+* **Sliding**: set point active, bit on bottom (WOB ≥ ``on_bottom_wob_lbf``, 100 lbf: the
+  bit in contact — a 4¾ in slim-hole bit slides at 40 ft/h on ≈ 400 lbf — above transients) and
   the top drive not rotating (|top-drive rpm| ≤ ``max_slide_rpm``, 15 rpm: above any
   correction move, below rotary drilling).
 * While sliding (time-weighted: each sample counts for the interval to the next one): mean
@@ -38,7 +39,7 @@ __all__ = ["SlideKpis", "kpis_from_columns", "load_run_columns", "slide_kpis"]
 BAND_DEG = 15.0
 WIDE_BAND_DEG = 30.0
 HOLD_S = 60.0
-ON_BOTTOM_WOB_LBF = 500.0
+ON_BOTTOM_WOB_LBF = 100.0
 MAX_SLIDE_RPM = 15.0
 MOVE_RPM = 0.01
 
