@@ -113,6 +113,25 @@ def _largest_difference(x: np.ndarray, factor: np.ndarray) -> tuple[float, int]:
 
 
 @jit
+def _guard_scan(ma_d: np.ndarray, ma_o: np.ndarray, mt_d: np.ndarray, mt_o: np.ndarray,
+                ka_d: np.ndarray, ka_o: np.ndarray, kt_d: np.ndarray, kt_o: np.ndarray,
+                ua0: np.ndarray, va0: np.ndarray, ut0: np.ndarray, vt0: np.ndarray,
+                ua: np.ndarray, va: np.ndarray, ut: np.ndarray, vt: np.ndarray,
+                grav: np.ndarray, inv_len: np.ndarray, shear_per_twist: np.ndarray
+                ) -> tuple[float, float, float, float, int, float, int]:
+    """One pass for the guards: (2E at the start, 2E now, gravity's work, largest axial
+    strain and its element, largest shear strain and its element)."""
+    e0 = _twice_energy(ma_d, ma_o, mt_d, mt_o, ka_d, ka_o, kt_d, kt_o, ua0, va0, ut0, vt0)
+    e1 = _twice_energy(ma_d, ma_o, mt_d, mt_o, ka_d, ka_o, kt_d, kt_o, ua, va, ut, vt)
+    w_grav = 0.0
+    for i in range(ua.size):
+        w_grav += grav[i] * (ua[i] - ua0[i])
+    sa, ea = _largest_difference(ua, inv_len)
+    st, et = _largest_difference(ut, shear_per_twist)
+    return e0, e1, w_grav, sa, ea, st, et
+
+
+@jit
 def _copy_rows(buf: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray,
                e: np.ndarray, f: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
     for i in range(a.size):
@@ -320,10 +339,16 @@ class Simulation:
         """Why the step from the state ``start`` to now is bad (energy or strain), or None."""
         ua0, va0, _, ut0, vt0 = start[:5]
         sc0 = start[8]
-        e0 = self._mechanical_energy(ua0, va0, ut0, vt0, float(sc0[kn.S_WOB]))
-        e1 = self._mechanical_energy(self.ua, self.va, self.ut, self.vt, float(self.sc[kn.S_WOB]))
+        ma, mt, ka, kt = self.mass_a, self.mass_t, self.stiff_a, self.stiff_t
+        twice0, twice1, w_grav, s_ax, e_ax, s_sh, e_sh = _guard_scan(
+            ma.diag, ma.off, mt.diag, mt.off, ka.diag, ka.off, kt.diag, kt.off,
+            ua0, va0, ut0, vt0, self.ua, self.va, self.ut, self.vt, self.grav,
+            self._inv_len, self._shear_per_twist)
+        k_rock = self.model.rock_stiffness_n_m
+        e0 = 0.5 * twice0 + 0.5 * float(sc0[kn.S_WOB]) ** 2 / k_rock
+        e1 = 0.5 * twice1 + 0.5 * float(self.sc[kn.S_WOB]) ** 2 / k_rock
         work = [-loads[0] * float(self.ua[0] - ua0[0]), loads[1] * float(self.ut[0] - ut0[0]),
-                float(self.grav @ self.ua - self.grav @ ua0)]
+                w_grav]
         motor = self.model.motor
         if motor is not None and loads[2] > 0.0:
             work.append(motor.torque_per_pa * motor.stall_pa * abs(float(self.ut[-1] - ut0[-1])))
@@ -333,9 +358,7 @@ class Simulation:
             return (f"runaway energy: the string's energy went from {e0:.6g} J to {e1:.6g} J "
                     f"in {duration:.6g} s, {excess:.6g} J more than the inputs could supply "
                     f"({sum(work):.6g} J; limit {ENERGY_EXCESS_LIMIT:g} x {scale:.6g} J)")
-        for name, x, factor in (("axial strain", self.ua, self._inv_len),
-                                ("shear strain", self.ut, self._shear_per_twist)):
-            strain, e = _largest_difference(x, factor)
+        for name, strain, e in (("axial strain", s_ax, e_ax), ("shear strain", s_sh, e_sh)):
             if not strain <= STRAIN_LIMIT:
                 md = float(self.md_ref[e] + self.ua[e])
                 return (f"{name} {strain:.4g} in element {e} (top at {md:.1f} m MD) is "
