@@ -473,14 +473,21 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                 if t_it > stall_torque:
                     t_it = stall_torque
                 n_it = motor_speed(motor_no_load_rad_s, t_it / torque_per_pa, stall_pa)
-                if abs(t_it - motor_torque) > 1e-9 * (1.0 + t_it):
+                # tolerance: relative 1e-9, but never below the round-off of the WOB (the
+                # penetration md_ref + u − H cancels two numbers of the bit depth's size, times
+                # the contact stiffness), which otherwise keeps the torque changing for ever
+                wob_noise = 64.0 * 2.2e-16 * k_contact * (abs(md_ref_bit) + abs(hole))
+                tol_motor = 1e-9 * (1.0 + t_it) + wob_noise * mu_b * d_bit / 3.0
+                if abs(t_it - motor_torque) > tol_motor:
                     motor_torque = t_it
                     changed = True
             omega_it = vnt[last] + n_it
             beta_it = 0.0
             if wob_it > 0.0 and omega_it > threshold:
                 beta_it = cutting_rate(omega_it, t_it, a_bit, csf) / wob_it
-            if abs(beta_it - beta_cut) > 1e-9 * (beta_it + 1e-30):
+            wob_noise = 64.0 * 2.2e-16 * k_contact * (abs(md_ref_bit) + abs(hole))
+            tol_beta = (1e-9 + wob_noise / max(wob_it, 1.0)) * (beta_it + 1e-30)
+            if abs(beta_it - beta_cut) > tol_beta:
                 beta_cut = beta_it
                 k_contact = k_rock / (1.0 + k_rock * dt * beta_cut)
                 changed = True
