@@ -434,8 +434,13 @@ def advance(n_steps: int, co: np.ndarray, par: np.ndarray, hook_n: float, torque
                         nda = -wa / speed
                         ndt = -wt / speed
                         fnew = stribeck_mu(mu_k[i], mu_s[i], speed, v_s) * fn[i]
-                        if (abs(nda - fda[i]) > dir_tol or abs(ndt - fdt[i]) > dir_tol
-                                or abs(fnew - fk[i]) > dir_tol * (fk[i] + 1e-30)):
+                        # the velocity a1·(u⁺ − u) − … carries the round-off of u (large
+                        # after many turns): a direction is not asked to be finer than that
+                        v_noise = 64.0 * 2.2e-16 * a1 * (abs(una[i]) + abs(ua[i])
+                                                         + r * (abs(unt[i]) + abs(ut[i])))
+                        tol_i = max(dir_tol, v_noise / speed)
+                        if (abs(nda - fda[i]) > tol_i or abs(ndt - fdt[i]) > tol_i
+                                or abs(fnew - fk[i]) > tol_i * (fk[i] + 1e-30)):
                             if _TRACE:
                                 print("  turn", i, nda - fda[i], ndt - fdt[i], fnew - fk[i])
                             fda[i] = nda
