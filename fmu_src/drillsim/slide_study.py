@@ -49,8 +49,9 @@ from typing import Any
 from .case import Case, load_case
 from .errors import DrillsimError
 from .kpi import kpis_from_columns
+from .model import build_model
 from .runner import ClosedLoop
-from .units import LB_PER_FT3, PSI
+from .units import FT, LB_PER_FT3, PSI
 
 __all__ = ["SCENARIOS", "TUNINGS", "Scenario", "run_scenario", "scenario_case", "tunings"]
 
@@ -101,7 +102,7 @@ def _base(sc: Scenario) -> Case:
 
 
 def _bit_depth_ft(case: Case) -> float:
-    return ClosedLoop(case).sim.model.string_length_m / 0.3048
+    return build_model(case).string_length_m / FT
 
 
 def field_time_constant_s(md_ft: float) -> float:
@@ -120,7 +121,7 @@ def scenario_case(sc: Scenario, *, target_deg: float | None = None) -> Case:
 
     base = _base(sc)
     probe = ClosedLoop(base, dt=STUDY_DT_S)
-    bit_ft = probe.sim.model.string_length_m / 0.3048
+    bit_ft = probe.sim.model.string_length_m / FT
     kp = bit_damper_n_s_per_m(probe, sc.flow_gpm * GPM)
     q = sc.flow_gpm
     rows: list[list[float]] = [[0.0, 0.0, ROTATE_RPM, q, math.nan],
@@ -148,7 +149,7 @@ def wave_travel_time_s(case: Case) -> float:
     """Torsional wave travel time from the top drive to the bit, L·√(ρ/G) [s]."""
     rho = case.value("string", "steel_density_lb_per_ft3") * LB_PER_FT3
     g_mod = case.value("string", "shear_modulus_psi") * PSI
-    return _bit_depth_ft(case) * 0.3048 * math.sqrt(rho / g_mod)
+    return build_model(case).string_length_m * math.sqrt(rho / g_mod)
 
 
 def tunings(sc: Scenario, names: Sequence[str] = TUNINGS) -> dict[str, dict[str, float]]:
