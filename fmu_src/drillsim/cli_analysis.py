@@ -40,13 +40,17 @@ def _cmd_slide_test(args: argparse.Namespace) -> int:
         print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                           for k, v in summary.items()}, indent=2))
     else:
-        for key in ("dead_time_s", "time_constant_s", "analytical_time_constant_s"):
+        for key in ("dead_time_s", "time_constant_s", "analytical_time_constant_s",
+                    "plant_gain"):
             print(f"{key} {summary[key]:.3f}")
         print("method slide")
         print(f"{args.case}: sliding at {summary['rop_ft_per_h']:.0f} ft/h with "
               f"{summary['wob_lbf']:,.0f} lbf WOB; a {summary['move_deg']:g} deg top-drive move "
               f"turned the tool face {summary['tool_face_change_deg']:.1f} deg; analytical = "
-              "viscous sliding friction c/k", file=sys.stderr)
+              "viscous sliding friction c/k; for the tool-face controller set "
+              "controllers.tool_face_dead_time_s, tool_face_time_constant_s and "
+              "tool_face_plant_gain (or the ToolFaceController.fmu parameters dead_time, "
+              "time_constant, plant_gain)", file=sys.stderr)
     return 0
 
 
