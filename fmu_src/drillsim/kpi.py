@@ -64,7 +64,7 @@ class SlideKpis:
 
 
 def _wrap(x: np.ndarray) -> np.ndarray:
-    """Angles in (−180, 180] deg."""
+    """Angles in (−180, 180] deg (the vectorised twin of ``control.wrap_angle_deg``)."""
     return 180.0 - np.mod(180.0 - x, 360.0)
 
 

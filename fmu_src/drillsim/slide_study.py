@@ -47,10 +47,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .case import Case, load_case
+from .control import wrap_angle_deg
 from .errors import DrillsimError
 from .kpi import kpis_from_columns
 from .model import build_model
 from .runner import ClosedLoop
+from .toolface_design import FopdtPlant, loop_margins_with_model_error
 from .units import FT, LB_PER_FT3, PSI
 
 __all__ = ["SCENARIOS", "TUNINGS", "Scenario", "run_scenario", "scenario_case", "tunings"]
@@ -184,9 +186,12 @@ def tunings(sc: Scenario, names: Sequence[str] = TUNINGS) -> dict[str, dict[str,
     return out
 
 
-def run_scenario(sc: Scenario, tuning: dict[str, float], *, case: Case | None = None
+def run_scenario(sc: Scenario, tuning: dict[str, float], *, case: Case | None = None,
+                 reference: dict[str, float] | None = None
                  ) -> tuple[dict[str, Any], list[dict[str, float]]]:
-    """Run the scenario with one tuning; (KPIs + design summary, time-series rows)."""
+    """Run the scenario with one tuning; (KPIs + design summary, time-series rows).
+    ``reference``: another (K, T_d, τ) — the design's phase margin on that plant is added as
+    ``pm_on_reference_deg``."""
     case = scenario_case(sc) if case is None else case
     tuned = case.with_overrides({
         "controllers.tool_face_plant_gain": tuning["plant_gain"],
@@ -200,10 +205,15 @@ def run_scenario(sc: Scenario, tuning: dict[str, float], *, case: Case | None = 
     kpis = kpis_from_columns(cols).as_dict()
     design = loop.tool_face_design
     assert design is not None
+    extra = {}
+    if reference is not None:
+        true = FopdtPlant(reference["dead_time_s"], reference["time_constant_s"],
+                          reference["plant_gain"])
+        extra["pm_on_reference_deg"] = loop_margins_with_model_error(design, true)[0]
     return ({**kpis, "gain": design.gain, "wait_s": design.wait_s,
              "decision_period_s": design.decision_period_s,
-             "phase_margin_deg": design.phase_margin_deg, "simulated_s": rows[-1]["time_s"],
-             "wall_s": wall}, rows)
+             "phase_margin_deg": design.phase_margin_deg, **extra,
+             "simulated_s": rows[-1]["time_s"], "wall_s": wall}, rows)
 
 
 # --------------------------------------------------------------------------- the comparison
@@ -230,20 +240,20 @@ def prepare(name: str) -> dict[str, Any]:
 
 
 def run_one(name: str, tuning_name: str, tuning: dict[str, float], law: str,
-            target_deg: float) -> dict[str, Any]:
-    """One scenario run (worker function): KPIs, design and a 1 s trace of the error."""
+            target_deg: float, reference: dict[str, float] | None = None) -> dict[str, Any]:
+    """One scenario run (worker function): KPIs, design (and its phase margin on the
+    ``reference`` plant) and a 1 s trace of the error."""
     sc = SCENARIOS[name]
     case = scenario_case(sc, target_deg=target_deg).with_overrides(
         {"controllers.tool_face_law": law})
     try:
-        kpis, rows = run_scenario(sc, tuning, case=case)
+        kpis, rows = run_scenario(sc, tuning, case=case, reference=reference)
     except Exception as exc:  # report the failing run and keep the others
         return {"scenario": name, "tuning": tuning_name, "law": law,
                 "error": f"{type(exc).__name__}: {exc}"}
     every = max(1, round(1.0 / (rows[1]["time_s"] - rows[0]["time_s"])))
-    trace = [(r["time_s"], (r["tool_face_deg"] - r["tool_face_setpoint_deg"] + 180.0) % 360.0
-              - 180.0, r["wob_lbf"]) for r in rows[::every]
-             if math.isfinite(r["tool_face_setpoint_deg"])]
+    trace = [(r["time_s"], wrap_angle_deg(r["tool_face_deg"] - r["tool_face_setpoint_deg"]),
+              r["wob_lbf"]) for r in rows[::every] if math.isfinite(r["tool_face_setpoint_deg"])]
     return {"scenario": name, "tuning": tuning_name, "law": law, **tuning, **kpis,
             "trace": trace}
 
@@ -263,8 +273,8 @@ def compare(names: Sequence[str] = tuple(SCENARIOS), runs: Sequence[tuple[str, s
         return [f.result() for f in [executor.submit(fn, *t) for t in tasks]]
 
     prepared = gather(prepare, [(n,) for n in names])
-    tasks = [(p["scenario"], tn, p["tunings"][tn], law, p["target_deg"])
-             for p in prepared for tn, law in runs]
+    tasks = [(p["scenario"], tn, p["tunings"][tn], law, p["target_deg"],
+              p["tunings"].get("identified")) for p in prepared for tn, law in runs]
     return prepared, gather(run_one, tasks)
 
 
@@ -306,29 +316,15 @@ def plot_comparison(rows: Sequence[dict[str, Any]], path: Any) -> None:
     plt.close(fig)
 
 
-def _margin_on(row: dict[str, Any], plant: dict[str, float], sc: Scenario) -> float:
-    """Phase margin [deg] of a run's design on another plant (the identified one)."""
-    from .toolface_design import FopdtPlant, design_tool_face, loop_margins_with_model_error
-
-    design = design_tool_face(FopdtPlant(row["dead_time_s"], row["time_constant_s"],
-                                         row["plant_gain"]),
-                              mwd_period_s=sc.mwd_period_s, mwd_latency_s=sc.latency_s,
-                              law=row["law"])
-    true = FopdtPlant(plant["dead_time_s"], plant["time_constant_s"], plant["plant_gain"])
-    return loop_margins_with_model_error(design, true)[0]
-
-
 def study_slide_control(folder: Any, ctx: Any) -> Any:
     """``studies`` entry: the tuning comparison as a Report (table, plot, checks)."""
     from .studies import Report, _f
     from .timeseries import write_csv
 
     prepared, rows = compare(executor=ctx.executor())
-    ident = {p["scenario"]: p["tunings"]["identified"] for p in prepared}
     for r in rows:
-        if "error" not in r:
-            r["pm_on_identified_deg"] = _margin_on(r, ident[r["scenario"]],
-                                                   SCENARIOS[r["scenario"]])
+        if "pm_on_reference_deg" in r:  # the reference of compare() is the identified plant
+            r["pm_on_identified_deg"] = r.pop("pm_on_reference_deg")
     cols = ["scenario", "tuning", "law", "plant_gain", "dead_time_s", "time_constant_s",
             "gain", "decision_period_s", "phase_margin_deg", "pm_on_identified_deg",
             *KPI_COLUMNS, "wall_s", "error"]
