@@ -13,7 +13,9 @@
 extern "C" {
 #endif
 
-#if defined(_WIN32)
+#if defined(_WIN32) && defined(__GNUC__)
+#define FMI2_EXPORT __attribute__((dllexport))
+#elif defined(_WIN32)
 #define FMI2_EXPORT __declspec(dllexport)
 #else
 #define FMI2_EXPORT __attribute__((visibility("default")))
