@@ -117,10 +117,18 @@ class Model:
         inc, azi, _ = self.trajectory.at(np.clip(node_md_m, self.trajectory.md_m[0], None))
         return element_geometry(inc, azi)
 
+    def friction_intervals(self) -> np.ndarray:
+        """The MD intervals that override the shoe rule, ``(k, 3)`` rows ``[top_m, bottom_m,
+        μ_kinetic]`` in the order they apply (a later row wins where two overlap). This table
+        is what the model file carries (``friction_intervals``): a new friction rule by MD
+        goes here, and both faces use it."""
+        rows = [(float(t), float(b), float(mu)) for t, b, mu in self.mu_kinetic_intervals]
+        return np.array(rows, dtype=float).reshape(len(rows), 3)
+
     def friction_factors(self, node_md_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(μ_kinetic, μ_static) per node: cased above the shoe, open hole below, intervals win."""
         mu = np.where(node_md_m < self.casing_shoe_md_m, self.mu_cased, self.mu_open)
-        for top, bottom, value in self.mu_kinetic_intervals:
+        for top, bottom, value in self.friction_intervals():
             mu = np.where((node_md_m >= top) & (node_md_m < bottom), value, mu)
         return mu, mu * self.static_ratio
 
