@@ -29,12 +29,13 @@ c_b = τ_a·k with τ_a the SCADA analytical time constant of MODEL §8 (thesis 
 bottom — so c_b/k is τ_a, and c_b = SDT/ω_TD for a uniform pipe; c_r, c_ar, c_ab the FE
 model's Rayleigh α_c on the top drive, the block and the string.
 
-Integration per internal step h, inputs held: the linear part exactly (zero-order-hold
-matrix exponential, ``scipy.linalg.expm`` once per step size), the bit force (WOB, TOB) as the
-average of its values at both ends of the step, solved implicitly (the contact in closed
-form against the hole extrapolated to the end of the step with the last ROP, the TOB by
-safeguarded Newton in one scalar); the hole deepens by the trapezoidal rule in the table's
-ROP. Second order in h (``tests/test_lumped.py`` checks the convergence on bottom).
+Integration per internal step h, inputs held (the C engine's step, ``fmu_src/engine/lumped.c``,
+loaded from a lumped model file: :func:`lumped_model_bytes`, ``docs/model_file.md``): the
+linear part exactly (zero-order-hold matrix exponential, once per step size), the bit force
+(WOB, TOB) as the average of its values at both ends of the step, solved implicitly (the
+contact in closed form against the hole extrapolated to the end of the step with the last ROP,
+the TOB by safeguarded Newton in one scalar); the hole deepens by the trapezoidal rule in the
+table's ROP. Second order in h (``tests/test_lumped.py`` checks the convergence on bottom).
 """
 
 from __future__ import annotations
@@ -46,10 +47,12 @@ from typing import Any
 
 import numpy as np
 
-from . import kernel as kn
+from . import engine as kn
+from . import lumped_engine
 from .case import Case
-from .errors import DrillsimError, SimulationError
+from .errors import DrillsimError
 from .model import Model, model_from
+from .model_file import encode_records
 from .rop_table import DEFAULT_TABLE, RopTable, load_rop_table
 from .simulator import plan_step
 from .torque_drag import node_normal_forces, stribeck_mu
@@ -247,48 +250,80 @@ def fmu_defaults(case_name: str) -> dict[str, Any]:
 # =========================================================================== bit law
 
 
-def tob_shape(omega_rad_s: float, alpha: tuple[float, float, float]) -> float:
-    """(2/π)·[α₁ ω e^(−α₂|ω|) + atan(α₃ ω)] of MODEL §5's velocity-dependent TOB."""
-    a1, a2, a3 = alpha
-    return (2.0 / math.pi) * (a1 * omega_rad_s * math.exp(-a2 * abs(omega_rad_s))
-                              + math.atan(a3 * omega_rad_s))
-
-
-def tob_shape_slope(omega_rad_s: float, alpha: tuple[float, float, float]) -> float:
-    """d(tob_shape)/dω [s/rad]."""
-    a1, a2, a3 = alpha
-    w = abs(omega_rad_s)
-    return (2.0 / math.pi) * (a1 * math.exp(-a2 * w) * (1.0 - a2 * w)
-                              + a3 / (1.0 + (a3 * omega_rad_s) ** 2))
-
-
 def velocity_dependent_tob(omega_rad_s: float, scale_nm: float = TOB_SCALE_NM,
                            alpha: tuple[float, float, float] = TOB_ALPHA) -> float:
-    """TOB(ω) = T_c·(2/π)·[α₁ ω e^(−α₂|ω|) + atan(α₃ ω)] [N·m] (MODEL §5, thesis App. C)."""
-    return scale_nm * tob_shape(omega_rad_s, alpha)
+    """TOB(ω) = T_c·(2/π)·[α₁ ω e^(−α₂|ω|) + atan(α₃ ω)] [N·m] (MODEL §5, thesis App. C);
+    the engine's relation (``fmu_src/engine/lumped.c``)."""
+    return lumped_engine.tob(omega_rad_s, scale_nm, alpha)
+
+
+# =========================================================================== model file
+
+#: text record ``model_kind`` of a lumped model file (docs/model_file.md, "Lumped model")
+LUMPED_MODEL_KIND = "lumped4"
+#: LumpedParameters fields written as scalar records of the same name (SI)
+PARAMETER_RECORDS = ("top_inertia", "top_damping", "bha_inertia", "bha_damping",
+                     "torsional_stiffness", "top_mass", "top_axial_damping", "bha_mass",
+                     "bha_axial_damping", "axial_stiffness", "top_weight", "bha_weight",
+                     "tob_scale")
+
+
+def lumped_model_records(model: Model, params: LumpedParameters, table: RopTable,
+                         dt_s: float | None = None) -> dict[str, np.ndarray | str]:
+    """The records of a lumped model file by name (docs/model_file.md, "Lumped model"):
+    the 4-DOF parameters, the ROP table, and the case data the lumped step needs (bit depth,
+    hole, rock spring, motor, sensors' rig share, tool-face offset, MWD defaults). ``dt_s`` [s]
+    defaults to the case's solver step; the run-time range is the FE model file's rule."""
+    case = model.case
+    motor = model.motor
+    dt = float(case.value("solver", "dt_s") if dt_s is None else dt_s)
+    scalars: dict[str, float] = {name: float(getattr(params, name)) for name in PARAMETER_RECORDS}
+    scalars.update({
+        "rock_stiffness_n_m": model.rock_stiffness_n_m,
+        "bit_depth_m": model.bit_depth_m,
+        "hole_depth_m": model.hole_depth_m,
+        "block_mass_kg": model.block_mass_kg,
+        "top_drive_inertia_kgm2": model.top_drive_inertia_kgm2,
+        "gravity_m_s2": G,
+        "has_motor": 0.0 if motor is None else 1.0,
+        "motor_torque_per_pa": 0.0 if motor is None else motor.torque_per_pa,
+        "motor_speed_per_flow": 0.0 if motor is None else motor.speed_per_flow,
+        "motor_stall_pa": 0.0 if motor is None else motor.stall_pa,
+        "tool_face_offset_deg": model.tool_face_offset_deg,
+        "dt_s": dt,
+        "dt_min_s": min(1e-6, 0.5 * dt),  # as the FE model file: the case key's range,
+        "dt_max_s": max(0.1, dt),         # widened to hold an explicit dt
+        "mwd_update_period_s": float(case.value("mwd", "update_period_s")),
+        "mwd_latency_s": float(case.value("mwd", "latency_s")),
+    })
+    records: dict[str, np.ndarray | str] = {"model_kind": LUMPED_MODEL_KIND}
+    records.update({k: np.array([float(v)]) for k, v in scalars.items()})
+    wob, speed, rop = table.as_arrays()
+    records.update({
+        "tob_alpha": np.array([float(a) for a in params.tob_alpha]),
+        "rop_wob_n": wob, "rop_speed_rad_s": speed, "rop_m_s": rop.ravel(),
+        "case_source": str(case.source), "rop_table_source": str(table.source)})
+    return records
+
+
+def lumped_model_bytes(case: Case | Model | str | Path, overrides: dict[str, Any] | None = None,
+                       dt_s: float | None = None) -> bytes:
+    """The lumped model file of a case as bytes (what ``LumpedDrillString.fmu`` carries):
+    parameters derived from the case (``overrides`` by LumpedParameters field name, as
+    :func:`lumped_parameters_from_case`), the ROP table they name, the case's data."""
+    model = case if isinstance(case, Model) else model_from(case)
+    params = lumped_parameters_from_case(model, overrides)
+    table = load_rop_table(params.rop_table, model.case.folder)
+    return encode_records(lumped_model_records(model, params, table, dt_s))
 
 
 # =========================================================================== simulation
 
-
-def _zoh(a: np.ndarray, b: np.ndarray, h: float) -> tuple[list[list[float]], list[list[float]]]:
-    """Exact discretisation of ẋ = A x + B w for w held over h: (Φ, Γ) as nested lists."""
-    from scipy.linalg import expm
-
-    n, m = b.shape
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n] = a
-    aug[:n, n:] = b
-    e = expm(aug * h)
-    return e[:n, :n].tolist(), e[:n, n:].tolist()
-
-
-def _matvec(phi: list[list[float]], x: list[float]) -> list[float]:
-    return [r[0] * x[0] + r[1] * x[1] + r[2] * x[2] + r[3] * x[3] for r in phi]
-
-
 STATE_KEYS = ("time", "xt", "xa", "hole", "wob", "tob", "dp", "motor_speed", "rop",
               "bit_speed", "inputs")
+_SCALAR_STATE = (("hole", "hole_m"), ("wob", "wob_n"), ("tob", "tob_nm"), ("dp", "dp_pa"),
+                 ("motor_speed", "motor_speed_rad_s"), ("rop", "rop_m_s"),
+                 ("bit_speed", "bit_speed_rad_s"))
 
 
 class LumpedSimulation:
@@ -296,7 +331,11 @@ class LumpedSimulation:
     duration_s)`` returns the same output keys (``drillsim.simulator.OUTPUT_NAMES``);
     ``get_state``/``set_state`` (JSON-serialisable), ``static_hook_load_n``, ``time``,
     ``tool_face_deg()``. For tools written against the FE plant it also offers ``ut``/``vt``
-    (angle and speed of [top, BHA]) and ``sc`` (the FE kernel's scalar layout, ``kernel.S_*``).
+    (angle and speed of [top, BHA]) and ``sc`` (the FE kernel's scalar layout, ``engine.S_*``).
+
+    The step is the C engine's (``fmu_src/engine/lumped.c`` through ``drillsim.lumped_engine``),
+    loaded from the lumped model file this class writes in memory (:func:`lumped_model_records`),
+    as the native FMU loads it from its resources.
 
     Starts at static equilibrium: hanging from the block at rest (hook load = static hook
     load), bit at the case's bit depth; on bottom (WOB 0) when the hole depth is the bit depth.
@@ -313,8 +352,8 @@ class LumpedSimulation:
         else:
             self.params = lumped_parameters_from_case(m, params)
         p = self.params
-        self.dt = float(dt if dt is not None else m.case.value("solver", "dt_s"))
-        if not (self.dt > 0 and math.isfinite(self.dt)):
+        step = float(dt if dt is not None else m.case.value("solver", "dt_s"))
+        if not (step > 0 and math.isfinite(step)):
             raise DrillsimError(f"internal step must be > 0, got {dt}", where="dt")
         self.rop_table = rop_table if rop_table is not None else load_rop_table(
             p.rop_table, m.case.folder)
@@ -323,186 +362,101 @@ class LumpedSimulation:
         self.block_mass = min(m.block_mass_kg, p.top_mass)
         self.top_drive_inertia = min(m.top_drive_inertia_kgm2, p.top_inertia)
         self.static_hook_load_n = p.top_weight + p.bha_weight
-        self._build_matrices()
-        self._disc: dict[float, tuple[Any, ...]] = {}
-        # static equilibrium: top at rest at 0, spring stretched by the BHA's weight
-        stretch = p.bha_weight / p.axial_stiffness
-        self.md_ref_bit = m.bit_depth_m - stretch
-        self.xt = [0.0, 0.0, 0.0, 0.0]  # θ_r, θ_b, ω_r, ω_b
-        self.xa = [0.0, stretch, 0.0, 0.0]  # u_r, u_b, v_r, v_b
-        on_bottom = m.hole_depth_m <= m.bit_depth_m + 1e-9
-        self.hole = m.bit_depth_m if on_bottom else m.hole_depth_m
-        self.wob = self.tob = self.dp = self.motor_speed = self.rop = self.bit_speed = 0.0
-        self._time = 0.0
-        self.inputs = [self.static_hook_load_n, 0.0, 0.0]
-
-    # ------------------------------------------------------------------ matrices
-    def _build_matrices(self) -> None:
-        p = self.params
-        j_r, j_b, k = p.top_inertia, p.bha_inertia, p.torsional_stiffness
-        self.a_t = np.array([[0, 0, 1, 0], [0, 0, 0, 1],
-                             [-k / j_r, k / j_r, -p.top_damping / j_r, 0],
-                             [k / j_b, -k / j_b, 0, -p.bha_damping / j_b]], dtype=float)
-        self.b_t = np.array([[0, 0], [0, 0], [1 / j_r, 0], [0, -1 / j_b]], dtype=float)
-        m_r, m_b, ka = p.top_mass, p.bha_mass, p.axial_stiffness
-        self.a_a = np.array([[0, 0, 1, 0], [0, 0, 0, 1],
-                             [-ka / m_r, ka / m_r, -p.top_axial_damping / m_r, 0],
-                             [ka / m_b, -ka / m_b, 0, -p.bha_axial_damping / m_b]], dtype=float)
-        # inputs: top force (G_r − F_hook), BHA force G_b, WOB (resisting)
-        self.b_a = np.array([[0, 0, 0], [0, 0, 0], [1 / m_r, 0, 0], [0, 1 / m_b, -1 / m_b]],
-                            dtype=float)
-
-    def _discrete(self, h: float) -> tuple[Any, ...]:
-        key = round(h, 15)
-        if key not in self._disc:
-            self._disc[key] = (*_zoh(self.a_t, self.b_t, h), *_zoh(self.a_a, self.b_a, h))
-        return self._disc[key]
+        data = encode_records(lumped_model_records(m, p, self.rop_table, step))
+        self._sim = lumped_engine.LumpedSim(lumped_engine.LumpedModel(data, m.case.source), step)
+        self.md_ref_bit = self._sim.md_ref_bit
 
     # ------------------------------------------------------------------ stepping
     @property
+    def dt(self) -> float:
+        """Internal step [s]."""
+        return self._sim.dt
+
+    @property
     def time(self) -> float:
-        return self._time
+        return float(self._sim.values().time_s)
 
     def step(self, hook_load_n: float, top_drive_torque_nm: float, pump_flow_m3_s: float = 0.0,
              duration_s: float | None = None) -> dict[str, Any]:
-        """Hold the inputs for ``duration_s`` (default one internal step); return outputs."""
-        duration, n_steps = plan_step(hook_load_n, top_drive_torque_nm, pump_flow_m3_s,
-                                      duration_s, self.dt)
-        h = duration / n_steps
-        disc = self._discrete(h)
-        no_load = (self.motor.speed_per_flow * pump_flow_m3_s
-                   if self.motor is not None and pump_flow_m3_s > 0 else 0.0)
-        saved = self.get_state()
-        for _ in range(n_steps):
-            self._advance(h, disc, float(hook_load_n), float(top_drive_torque_nm), no_load)
-        if not all(math.isfinite(v) for v in (*self.xt, *self.xa, self.hole, self.tob)):
-            self.set_state(saved)
-            raise SimulationError(f"non-finite state at t = {self._time:.6f} s (inputs: hook "
-                                  f"{hook_load_n} N, torque {top_drive_torque_nm} N·m)")
-        self._time = saved["time"] + duration
-        self.inputs = [float(hook_load_n), float(top_drive_torque_nm), float(pump_flow_m3_s)]
+        """Hold the inputs for ``duration_s`` (default one internal step); return outputs.
+        SimulationError (state as before the call) if the state goes non-finite."""
+        duration, _ = plan_step(hook_load_n, top_drive_torque_nm, pump_flow_m3_s, duration_s,
+                                self.dt)
+        self._sim.step(float(hook_load_n), float(top_drive_torque_nm), float(pump_flow_m3_s),
+                       duration)
         return self.outputs()
 
-    def _advance(self, h: float, disc: tuple[Any, ...], hook: float, torque: float,
-                 no_load: float) -> None:
-        phi_t, gam_t, phi_a, gam_a = disc
-        p = self.params
-        # --- axial: contact force averaged over the step, closed form (piecewise linear)
-        fa = (p.top_weight - hook, p.bha_weight, 0.5 * self.wob)
-        xa = _matvec(phi_a, self.xa)
-        xa = [xa[i] + gam_a[i][0] * fa[0] + gam_a[i][1] * fa[1] + gam_a[i][2] * fa[2]
-              for i in range(4)]
-        g = -0.5 * gam_a[1][2]  # u_b⁺ = u_lin − g·WOB⁺ (g > 0)
-        # the hole as it will be at the end of the step, extrapolated with the last ROP
-        hole_end = self.hole + h * self.rop
-        gap = self.md_ref_bit + xa[1] - hole_end
-        wob = 0.0
-        if gap > 0.0:
-            wob = self.k_rock * gap / (1.0 + g * self.k_rock)
-            xa = [xa[i] + gam_a[i][2] * 0.5 * wob for i in range(4)]
-        # --- torsion: TOB averaged over the step, implicit in the end value
-        xt = _matvec(phi_t, self.xt)
-        xt = [xt[i] + gam_t[i][0] * torque + gam_t[i][1] * 0.5 * self.tob for i in range(4)]
-        running = self.motor is not None and no_load > 0.0
-        tob, motor = 0.0, no_load if running else 0.0
-        if wob > 0.0:
-            tob, _, motor = self._solve_tob(xt[3], -0.5 * gam_t[3][1], no_load)
-            xt = [xt[i] + gam_t[i][1] * 0.5 * tob for i in range(4)]
-        # --- hole: trapezoidal in the table's ROP, never past the bit
-        bit_md = self.md_ref_bit + xa[1]
-        rop = 0.0
-        if wob > 0.0:
-            rop = self.rop_table.rop_m_s(wob, xt[3] + motor)
-            new_hole = min(self.hole + 0.5 * h * (self.rop + rop), max(self.hole, bit_md))
-            self.hole = new_hole
-            wob = self.k_rock * max(0.0, bit_md - self.hole)
-        self.xa, self.xt = xa, xt
-        self.wob, self.tob, self.rop = wob, tob, rop
-        self.bit_speed, self.motor_speed = xt[3] + motor, motor
-        self.dp = max(tob, 0.0) / self.motor.torque_per_pa if running else 0.0
-        self._time += h
-
-    def _solve_tob(self, omega_lin: float, gamma: float, no_load: float
-                   ) -> tuple[float, float, float]:
-        """TOB⁺ with ω_b⁺ = ω_lin − γ·TOB⁺ and TOB⁺ = T_c·f(ω_b⁺ + motor speed(TOB⁺)).
-
-        Safeguarded Newton on R(T) = T − T_c f(ω_bit(T)) in a bracket where R changes sign
-        (|f| < 2.5 for α ≥ 0, so ±3 T_c + 1 N·m brackets every root). Returns (TOB, bit speed,
-        motor speed)."""
-        p = self.params
-        tc, alpha = p.tob_scale, p.tob_alpha
-        motor = self.motor if no_load > 0.0 else None
-        stall = motor.stall_torque_nm if motor is not None else math.inf
-
-        def bit(t: float) -> tuple[float, float, float]:
-            n_m = no_load * max(0.0, 1.0 - max(t, 0.0) / stall) if motor is not None else 0.0
-            dn = -no_load / stall if motor is not None and 0.0 < t < stall else 0.0
-            return omega_lin - gamma * t + n_m, n_m, -gamma + dn
-
-        lo, hi = -3.0 * tc - 1.0, 3.0 * tc + 1.0
-        t = min(max(self.tob, lo), hi)
-        for _ in range(100):
-            w, _n, dw = bit(t)
-            r = t - tc * tob_shape(w, alpha)
-            if abs(r) <= 1e-10 * (1.0 + tc):
-                break
-            if r > 0:
-                hi = t
-            else:
-                lo = t
-            dr = 1.0 - tc * tob_shape_slope(w, alpha) * dw
-            t_new = t - r / dr if dr > 0 else 0.5 * (lo + hi)
-            if not lo < t_new < hi:
-                t_new = 0.5 * (lo + hi)
-            t = t_new
-        w, n_m, _ = bit(t)
-        return t, w, n_m
-
     # ------------------------------------------------------------------ results
-    def _accelerations(self) -> tuple[float, float]:
-        """θ̈_r and ü_r now, from the equations of motion with the last inputs."""
-        p = self.params
-        hook, torque, _ = self.inputs
-        th_r, th_b, w_r, _ = self.xt
-        u_r, u_b, v_r, _ = self.xa
-        acc_t = (torque - p.top_damping * w_r
-                 - p.torsional_stiffness * (th_r - th_b)) / p.top_inertia
-        acc_a = (p.top_weight - hook - p.top_axial_damping * v_r
-                 + p.axial_stiffness * (u_b - u_r)) / p.top_mass
-        return acc_t, acc_a
-
     def outputs(self) -> dict[str, Any]:
         """The FE plant's output keys, SI. ``surface_torque`` and ``hook_load_measured`` are
         the sensors between the rig (top-drive inertia, block mass of the case) and the
         string: T_td − J_td θ̈_r − c_r θ̇_r and F_hook − m_block (g − ü_r) + c_ar u̇_r."""
-        p = self.params
-        hook, torque, _ = self.inputs
-        acc_t, acc_a = self._accelerations()
-        bit_depth = self.md_ref_bit + self.xa[1]
+        o = self._sim.outputs()
         return {
-            "tool_face": self.tool_face_deg(),
-            "wob": self.wob,
-            "tob": self.tob,
-            "surface_torque": torque - self.top_drive_inertia * acc_t
-            - p.top_damping * self.xt[2],
-            "hook_load_measured": hook - self.block_mass * (G - acc_a)
-            + p.top_axial_damping * self.xa[2],
-            "top_drive_speed": self.xt[2],
-            "top_drive_angle": self.xt[0],
-            "block_velocity": self.xa[2],
-            "block_position": self.xa[0],
-            "bit_speed": self.bit_speed,
-            "bit_depth": bit_depth,
-            "hole_depth": self.hole,
-            "rop": self.rop,
-            "motor_differential_pressure": self.dp,
-            "on_bottom": bool(bit_depth >= self.hole - 1e-9),
-            "motor_speed": self.motor_speed,
+            "tool_face": o.tool_face_deg,
+            "wob": o.wob_n,
+            "tob": o.tob_nm,
+            "surface_torque": o.surface_torque_nm,
+            "hook_load_measured": o.hook_load_measured_n,
+            "top_drive_speed": o.top_drive_speed_rad_s,
+            "top_drive_angle": o.top_drive_angle_rad,
+            "block_velocity": o.block_velocity_m_s,
+            "block_position": o.block_position_m,
+            "bit_speed": o.bit_speed_rad_s,
+            "bit_depth": o.bit_depth_m,
+            "hole_depth": o.hole_depth_m,
+            "rop": o.rop_m_s,
+            "motor_differential_pressure": o.motor_differential_pa,
+            "on_bottom": bool(o.on_bottom),
+            "motor_speed": o.motor_speed_rad_s,
         }
 
     def tool_face_deg(self) -> float:
         """Motor-bend orientation: BHA angle + scribe offset, wrapped to [0, 360)."""
-        return float((math.degrees(self.xt[1]) + self.model.tool_face_offset_deg) % 360.0)
+        return float(self._sim.outputs().tool_face_deg)
+
+    @property
+    def xt(self) -> list[float]:
+        """θ_r, θ_b [rad], ω_r, ω_b [rad/s] (a copy)."""
+        return list(self._sim.values().xt)
+
+    @property
+    def xa(self) -> list[float]:
+        """u_r, u_b [m], v_r, v_b [m/s] (a copy)."""
+        return list(self._sim.values().xa)
+
+    @property
+    def inputs(self) -> list[float]:
+        """The last held hook load [N], top-drive torque [N·m], pump flow [m³/s]."""
+        return list(self._sim.values().inputs)
+
+    @property
+    def hole(self) -> float:
+        return float(self._sim.values().hole_m)
+
+    @property
+    def wob(self) -> float:
+        return float(self._sim.values().wob_n)
+
+    @property
+    def tob(self) -> float:
+        return float(self._sim.values().tob_nm)
+
+    @property
+    def dp(self) -> float:
+        return float(self._sim.values().dp_pa)
+
+    @property
+    def motor_speed(self) -> float:
+        return float(self._sim.values().motor_speed_rad_s)
+
+    @property
+    def rop(self) -> float:
+        return float(self._sim.values().rop_m_s)
+
+    @property
+    def bit_speed(self) -> float:
+        return float(self._sim.values().bit_speed_rad_s)
 
     @property
     def ut(self) -> np.ndarray:
@@ -516,23 +470,26 @@ class LumpedSimulation:
 
     @property
     def sc(self) -> np.ndarray:
-        """The scalars in the FE kernel's layout (``kernel.S_*``), read-only copy."""
+        """The scalars in the FE kernel's layout (``engine.S_*``), read-only copy."""
+        v = self._sim.values()
+        o = self._sim.outputs()
         sc = np.zeros(kn.N_SCALARS)
-        sc[kn.S_HOLE] = self.hole
-        sc[kn.S_CONTACT] = 1.0 if self.md_ref_bit + self.xa[1] >= self.hole - 1e-9 else 0.0
-        sc[kn.S_WOB], sc[kn.S_TOB] = self.wob, self.tob
-        sc[kn.S_MOTOR_TORQUE] = self.tob if self.motor_speed > 0 else 0.0
-        sc[kn.S_MOTOR_SPEED], sc[kn.S_ROP] = self.motor_speed, self.rop
-        sc[kn.S_BIT_SPEED], sc[kn.S_DP], sc[kn.S_TIME] = self.bit_speed, self.dp, self._time
+        sc[kn.S_HOLE] = v.hole_m
+        sc[kn.S_CONTACT] = 1.0 if o.on_bottom else 0.0
+        sc[kn.S_WOB], sc[kn.S_TOB] = v.wob_n, v.tob_nm
+        sc[kn.S_MOTOR_TORQUE] = o.motor_torque_nm
+        sc[kn.S_MOTOR_SPEED], sc[kn.S_ROP] = v.motor_speed_rad_s, v.rop_m_s
+        sc[kn.S_BIT_SPEED], sc[kn.S_DP], sc[kn.S_TIME] = v.bit_speed_rad_s, v.dp_pa, v.time_s
         return sc
 
     # ------------------------------------------------------------------ state
     def get_state(self) -> dict[str, Any]:
         """The complete numerical state, JSON-serialisable."""
-        return {"time": self._time, "xt": list(self.xt), "xa": list(self.xa),
-                "hole": self.hole, "wob": self.wob, "tob": self.tob, "dp": self.dp,
-                "motor_speed": self.motor_speed, "rop": self.rop, "bit_speed": self.bit_speed,
-                "inputs": list(self.inputs), "model": "lumped4"}
+        v = self._sim.values()
+        state: dict[str, Any] = {"time": v.time_s, "xt": list(v.xt), "xa": list(v.xa)}
+        state.update({key: getattr(v, field) for key, field in _SCALAR_STATE})
+        state.update({"inputs": list(v.inputs), "model": "lumped4"})
+        return state
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from ``get_state`` (of a lumped simulation of the same case)."""
@@ -540,14 +497,29 @@ class LumpedSimulation:
         if missing or state.get("model") != "lumped4":
             raise DrillsimError(f"not a lumped-model state (missing {missing or 'model tag'})",
                                 where="state")
-        self._time = float(state["time"])
-        self.xt = [float(v) for v in state["xt"]]
-        self.xa = [float(v) for v in state["xa"]]
-        for key in ("hole", "wob", "tob", "dp", "motor_speed", "rop", "bit_speed"):
-            setattr(self, key, float(state[key]))
-        self.inputs = [float(v) for v in state["inputs"]]
+        v = lumped_engine.LumpedState()
+        v.time_s = float(state["time"])
+        for name, size in (("xt", 4), ("xa", 4), ("inputs", 3)):
+            values = [float(x) for x in state[name]]
+            if len(values) != size:
+                raise DrillsimError(f"{name} needs {size} values, got {len(values)}",
+                                    where="state")
+            getattr(v, name)[:] = values
+        for key, field in _SCALAR_STATE:
+            setattr(v, field, float(state[key]))
+        self._sim.set_values(v)
+
+    def get_state_blob(self) -> bytes:
+        """The engine's self-checking state blob (state, internal step, tool-face offset)."""
+        return self._sim.get_state()
+
+    def set_state_blob(self, blob: bytes) -> None:
+        """Restore a blob of :meth:`get_state_blob` (DrillsimError, nothing changed, if it is
+        corrupt or from another model)."""
+        self._sim.set_state(blob)
 
 
-__all__ = ["LumpedParameters", "LumpedSimulation", "REFERENCE_RPM", "TOB_ALPHA", "TOB_SCALE_NM",
-           "check_parameters", "lumped_parameters_from_case", "string_delta_torque",
+__all__ = ["LUMPED_MODEL_KIND", "LumpedParameters", "LumpedSimulation", "REFERENCE_RPM",
+           "TOB_ALPHA", "TOB_SCALE_NM", "check_parameters", "lumped_model_bytes",
+           "lumped_model_records", "lumped_parameters_from_case", "string_delta_torque",
            "velocity_dependent_tob"]
