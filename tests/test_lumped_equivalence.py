@@ -106,6 +106,31 @@ def test_c_matches_the_oracle_to_1e9_of_each_outputs_range(name, overrides, flow
         assert np.max(want[:, keys.index("rop")]) > 0.0
 
 
+def test_run_time_internal_step_and_tool_face_offset():
+    """dt changed mid-run as the oracle's (bit for bit with the same matrices); a step outside
+    the model's range is refused; the offset moves the tool face and nothing else."""
+    case = _case(*CASES[0][:2])
+    sim = LumpedSimulation(case)
+    oracle = OracleLumpedSimulation(case)
+    oracle._discrete = lambda h: tuple(m.tolist() for m in sim._sim.discrete(h))
+    hook = sim.static_hook_load_n - 15000.0 * LBF
+    for k in range(60):
+        if k == 30:
+            sim.dt = oracle.dt = 4e-4
+        assert sim.step(hook, 3000.0, 400.0 * GPM, 0.01) == oracle.step(hook, 3000.0,
+                                                                         400.0 * GPM, 0.01)
+    assert sim.dt == 4e-4
+    with pytest.raises(DrillsimError, match="internal step"):
+        sim.dt = 0.5
+    before = sim.outputs()
+    sim.tool_face_offset_deg = sim.tool_face_offset_deg + 90.0
+    after = sim.outputs()
+    assert (after.pop("tool_face") - before.pop("tool_face")) % 360.0 == pytest.approx(90.0)
+    assert after == before
+    with pytest.raises(DrillsimError, match="finite"):
+        sim.tool_face_offset_deg = float("inf")
+
+
 def _zoh_pairs(sim: OracleLumpedSimulation):
     for a, b in ((sim.a_t, sim.b_t), (sim.a_a, sim.b_a)):
         n, m = b.shape

@@ -369,8 +369,22 @@ class LumpedSimulation:
     # ------------------------------------------------------------------ stepping
     @property
     def dt(self) -> float:
-        """Internal step [s]."""
+        """Internal step [s]; settable at run time within the model file's range (the
+        case key's (1e-6, 0.1] s, widened to the step given at construction)."""
         return self._sim.dt
+
+    @dt.setter
+    def dt(self, dt_s: float) -> None:
+        self._sim.set_dt(float(dt_s))
+
+    @property
+    def tool_face_offset_deg(self) -> float:
+        """Scribe offset [deg] added to the BHA angle for the tool face; settable (finite)."""
+        return self._sim.tool_face_offset_deg
+
+    @tool_face_offset_deg.setter
+    def tool_face_offset_deg(self, offset_deg: float) -> None:
+        self._sim.set_tool_face_offset(float(offset_deg))
 
     @property
     def time(self) -> float:
