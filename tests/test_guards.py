@@ -51,16 +51,23 @@ def test_energy_balance_of_an_ideal_string_is_exact() -> None:
     work term would show here. The first step after the inputs jump is off by the jump's
     ½·Δu·ΔF, which the guard's margin is for."""
     sim = Simulation(parse_case(ideal_pipe_case()))
+    m = sim.model
+
+    def energy(ua: np.ndarray, va: np.ndarray, ut: np.ndarray, vt: np.ndarray) -> float:
+        """Kinetic + strain energy of both families (no rock contact off bottom), J."""
+        return 0.5 * (va @ m.mass_axial.matvec(va) + vt @ m.mass_torsion.matvec(vt)
+                      + ua @ m.stiff_axial.matvec(ua) + ut @ m.stiff_torsion.matvec(ut))
+
     hook, torque = 0.8 * sim.static_hook_load_n, 2000.0
     excess = []
     for _ in range(20):
-        start = sim._snapshot()
-        ua0, va0, ut0, vt0 = start[0], start[1], start[3], start[4]
-        e0 = sim._mechanical_energy(ua0, va0, ut0, vt0, 0.0)
+        ua0, va0, ut0, vt0 = sim.ua.copy(), sim.va.copy(), sim.ut.copy(), sim.vt.copy()
+        grav = sim.grav.copy()  # vertical: the same before and after
+        e0 = energy(ua0, va0, ut0, vt0)
         sim.step(hook, torque, 0.0, 0.05)
-        e1 = sim._mechanical_energy(sim.ua, sim.va, sim.ut, sim.vt, 0.0)
+        e1 = energy(sim.ua, sim.va, sim.ut, sim.vt)
         work = (-hook * (sim.ua[0] - ua0[0]) + torque * (sim.ut[0] - ut0[0])
-                + sim.grav @ (sim.ua - ua0))
+                + grav @ (sim.ua - ua0))
         excess.append((e1 - e0 - work) / (e0 + abs(work)))
     assert 1e-4 < abs(excess[0]) < 1e-2  # the jump from the static hook load
     assert max(abs(x) for x in excess[1:]) < 1e-9  # round-off of E ≈ 1e6 J differences
@@ -91,7 +98,8 @@ def test_corrupted_state_is_a_runaway_at_the_first_step() -> None:
     assert "runaway energy" in msg and "internal step 1 of 50" in msg
     assert _time_in(msg) == pytest.approx(0.1, abs=1e-9)
     assert sim.time == pytest.approx(0.1, abs=1e-9)  # left at the last good step
-    assert sim.get_state() == dict(bad, nc_run=0)
+    readable = {k: v for k, v in sim.get_state().items() if k != "engine"}
+    assert readable == {k: v for k, v in bad.items() if k != "engine"}
     sim.set_state(good)  # a rollback goes on
     assert sim.outputs() == before
     assert _finite(sim.step(hook, 3000.0, 0.0, 0.05))
@@ -165,8 +173,7 @@ def test_a_time_step_the_case_cannot_support() -> None:
     suggested = float(re.search(r"try solver.dt_s <= ([0-9.e-]+) s", msg).group(1))
     assert suggested in (0.05, 0.025, 0.0125)
     assert _time_in(msg) == pytest.approx(sim.time, abs=1e-9)
-    assert _finite(sim.outputs())
-    assert sim.nc_run == run - 1  # the state is at the start of the bad step
+    assert _finite(sim.outputs())  # the state is at the start of the bad step (time above)
     ok = Simulation(case)
     _rock(ok, 150, 0.1)
     assert ok.diagnostics()["nonconverged_steps"] == 0
@@ -198,19 +205,21 @@ def test_by_default_a_run_a_finer_dt_cures_is_taken_at_that_dt() -> None:
     rollback = None
     with pytest.warns(UserWarning, match="taken at dt") as record:
         for k in range(150):
-            if rollback is None and sim.refine_left > 0:
-                rollback = (k, sim.get_state())
+            if rollback is None and sim.diagnostics()["refined_steps"] > 0:
+                rollback = (k, sim.get_state())  # inside the refined window (100 steps)
             sim.step(hook - 3e4 * math.sin(0.3 * k), 12000.0 * math.sin(0.05 * k), 0.0, 0.1)
     assert sum("taken at dt" in str(w.message) for w in record) == 1
     assert sim.diagnostics()["refined_steps"] > 0
     assert _finite(sim.outputs())
     assert rollback is not None
     k0, state = rollback
-    assert state["refine_left"] > 0 and state["refine_level"] in (1, 2, 3)
     again = Simulation(case)
     again.set_state(state)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for k in range(k0, 150):
+        refined = again.diagnostics()["refined_steps"]
+        again.step(hook - 3e4 * math.sin(0.3 * k0), 12000.0 * math.sin(0.05 * k0), 0.0, 0.1)
+        assert again.diagnostics()["refined_steps"] > refined  # the window is in the state
+        for k in range(k0 + 1, 150):
             again.step(hook - 3e4 * math.sin(0.3 * k), 12000.0 * math.sin(0.05 * k), 0.0, 0.1)
     assert np.array_equal(again.ut, sim.ut) and np.array_equal(again.ua, sim.ua)

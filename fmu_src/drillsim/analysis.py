@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from . import kernel as kn
+from . import engine as kn
 from .case import Case, load_case
 from .drillstring import PIPE_TYPES
 from .errors import DrillsimError

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import math
 
-from ._jit import jit
 
-
-@jit
 def torque_on_bit(aggressiveness: float, wob_n: float, bit_diameter_m: float) -> float:
     """TOB = μ_b·WOB·D_b/3 (flat cylinder, uniform contact), N·m."""
     return aggressiveness * wob_n * bit_diameter_m / 3.0
@@ -18,7 +15,6 @@ def bit_area(bit_diameter_m: float) -> float:
     return math.pi * bit_diameter_m**2 / 4.0
 
 
-@jit
 def cutting_rate(bit_speed_rad_s: float, tob_nm: float, bit_area_m2: float,
                  compressive_strength_pa: float) -> float:
     """Energy balance dH/dt = ω_bit·TOB/(A_b·CSF), m/s (rotary power into rock destruction)."""

@@ -89,6 +89,7 @@ def _declare(lib: C.CDLL) -> None:
         "ds_sim_step": (i32, [vp, dbl, dbl, dbl, dbl, cp, sz]),
         "ds_sim_outputs": (None, [vp, C.POINTER(Outputs)]),
         "ds_sim_diagnostics": (None, [vp, C.POINTER(Diagnostics)]),
+        "ds_sim_total_iterations": (dbl, [vp]),
         "ds_sim_set_dt": (i32, [vp, dbl, cp, sz]),
         "ds_sim_dt": (dbl, [vp]),
         "ds_sim_set_friction": (i32, [vp, dbl, dbl, cp, sz]),
@@ -160,15 +161,18 @@ def _err_buf() -> C.Array[C.c_char]:
 
 
 def _raise(status: int, err: C.Array[C.c_char], where: str) -> None:
-    """Turn a ds_status into the package's exceptions."""
+    """Turn a ds_status into the package's exceptions (the engine's message names the input
+    or record and the rule; ``where`` is used only when it gave none)."""
     if status == DS_OK:
         return
-    msg = err.value.decode("utf-8", errors="replace") or f"engine status {status}"
+    msg = err.value.decode("utf-8", errors="replace")
     if status == DS_ERR_SIMULATION:
-        raise SimulationError(msg)
+        raise SimulationError(msg or f"{where}: engine status {status}")
     if status == DS_ERR_MEMORY:
-        raise MemoryError(f"{where}: {msg}")
-    raise DrillsimError(msg, where=where)
+        raise MemoryError(f"{where}: {msg or 'out of memory'}")
+    if msg:
+        raise DrillsimError(msg)
+    raise DrillsimError(f"engine status {status}", where=where)
 
 
 def _ptr(a: np.ndarray) -> Any:
@@ -187,8 +191,7 @@ class EngineModel:
         err = _err_buf()
         handle = self._lib.ds_model_load(bytes(data), len(data), err, _ERR_LEN)
         if not handle:
-            raise DrillsimError(err.value.decode("utf-8", errors="replace"), source,
-                                "model file")
+            raise DrillsimError(err.value.decode("utf-8", errors="replace"), source)
         self.handle = handle
 
     def __del__(self) -> None:
@@ -231,8 +234,10 @@ class EngineSim:
             err = _err_buf()
             _handle = self._lib.ds_sim_new(model.handle, float(dt_s), err, _ERR_LEN)
             if not _handle:
-                raise DrillsimError(err.value.decode("utf-8", errors="replace"), where="dt")
+                raise DrillsimError(err.value.decode("utf-8", errors="replace"))
         self.handle = _handle
+        self._err = _err_buf()  # reused by step (the hot path)
+        self._warn = C.create_string_buffer(4096)
         self._out = Outputs()
         self._diag = Diagnostics()
         self._arrays: dict[int, np.ndarray] = {}
@@ -260,15 +265,16 @@ class EngineSim:
              duration_s: float, stacklevel: int = 1) -> None:
         """Advance; warnings the step raised are issued (``stacklevel`` 1: at the caller of
         this method, 2: at its caller's caller, ...)."""
-        err = _err_buf()
+        err = self._err
         status = self._lib.ds_sim_step(self.handle, hook_load_n, top_drive_torque_nm,
                                        pump_flow_m3_s, duration_s, err, _ERR_LEN)
         self.issue_warnings(stacklevel + 1)
-        _raise(status, err, "step")
+        if status != DS_OK:
+            _raise(status, err, "step")
 
     def issue_warnings(self, stacklevel: int = 1) -> None:
         """Issue the engine's pending warnings (``stacklevel`` 1: at the caller)."""
-        buf = C.create_string_buffer(4096)
+        buf = self._warn
         while self._lib.ds_sim_take_warning(self.handle, buf, 4096):
             warnings.warn(buf.value.decode("utf-8", errors="replace"), UserWarning,
                           stacklevel=stacklevel + 1)
@@ -281,6 +287,11 @@ class EngineSim:
     def diagnostics(self) -> Diagnostics:
         self._lib.ds_sim_diagnostics(self.handle, C.byref(self._diag))
         return self._diag
+
+    def total_iterations(self) -> float:
+        """Active-set iterations summed over every internal step the kernel took (guard
+        probes and replays included; for benchmarks, not part of the state)."""
+        return float(self._lib.ds_sim_total_iterations(self.handle))
 
     def set_dt(self, dt_s: float) -> None:
         err = _err_buf()
@@ -352,7 +363,7 @@ class EngineMwd:
         handle = self._lib.ds_mwd_new(float(update_period_s), float(latency_s),
                                       float(initial_deg), int(bool(interpolate)), err, _ERR_LEN)
         if not handle:
-            raise DrillsimError(err.value.decode("utf-8", errors="replace"), where="mwd")
+            raise DrillsimError(err.value.decode("utf-8", errors="replace"))
         self.handle = handle
 
     def __del__(self) -> None:

@@ -10,8 +10,9 @@ Matrices are tridiagonal per DOF family (axial u, torsional θ), stored as ``(di
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -99,6 +100,7 @@ class Model:
     cutting_threshold_rad_s: float
     motor: MotorModel | None
     tool_face_offset_deg: float
+    _engine_model: Any = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def n_nodes(self) -> int:
@@ -112,9 +114,20 @@ class Model:
         """Rayleigh damping C = α_c M + β_c K."""
         return mass.scaled(self.rayleigh_alpha) + stiff.scaled(self.rayleigh_beta)
 
+    def engine_model(self) -> Any:
+        """The C engine's load of this model's file (``drillsim.engine.EngineModel``), made
+        once: the trajectory relations the time step uses."""
+        if self._engine_model is None:
+            from .engine import EngineModel
+            from .model_file import model_bytes
+
+            self._engine_model = EngineModel(model_bytes(self), str(self.case.source))
+        return self._engine_model
+
     def geometry(self, node_md_m: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(ΔI, ΔA, sin Ī, cos Ī) per element for nodes at the given measured depths."""
-        inc, azi, _ = self.trajectory.at(np.clip(node_md_m, self.trajectory.md_m[0], None))
+        """(ΔI, ΔA, sin Ī, cos Ī) per element for nodes at the given measured depths (the
+        trajectory interpolated by the engine, clipped to the first station)."""
+        inc, azi = self.engine_model().trajectory_at(np.asarray(node_md_m, dtype=float))
         return element_geometry(inc, azi)
 
     def friction_intervals(self) -> np.ndarray:

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
-from ._jit import jit
 from .errors import DrillsimError
 from .units import FTLBF, GPM, PSI, RPM
 
@@ -61,7 +60,6 @@ class MotorModel:
         return self.torque_per_pa * self.stall_pa
 
 
-@jit
 def motor_speed(no_load_speed_rad_s: float, differential_pa: float, stall_pa: float) -> float:
     """Rotor speed relative to the housing on the power curve, rad/s (0 at and beyond stall)."""
     speed = no_load_speed_rad_s * (1.0 - differential_pa / stall_pa)

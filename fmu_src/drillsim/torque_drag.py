@@ -7,40 +7,21 @@ azimuth difference top − bottom in (−π, π]. Friction opposes the contact p
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from ._jit import jit
+from . import engine
 
 
-@jit
-def normal_force(tension_n: float, d_azi_rad: float, d_inc_rad: float, sin_inc_mean: float,
-                 buoyed_weight_n: float) -> float:
-    """Side force of one element, N: sqrt((T ΔA sin Ī)² + (T ΔI + W sin Ī)²)."""
-    a = tension_n * d_azi_rad * sin_inc_mean
-    b = tension_n * d_inc_rad + buoyed_weight_n * sin_inc_mean
-    return math.sqrt(a * a + b * b)
-
-
-@jit
 def node_normal_forces(tension_n: np.ndarray, d_azi: np.ndarray, d_inc: np.ndarray,
                        sin_inc: np.ndarray, weight_n: np.ndarray, out_node_n: np.ndarray) -> None:
-    """Element side forces shared half to each end node (tool joint), written to out_node_n."""
-    out_node_n[:] = 0.0
-    for e in range(tension_n.size):
-        fn = 0.5 * normal_force(tension_n[e], d_azi[e], d_inc[e], sin_inc[e], weight_n[e])
-        out_node_n[e] += fn
-        out_node_n[e + 1] += fn
+    """Element side forces shared half to each end node (tool joint), written to out_node_n
+    (the engine's relation, the one its time step uses)."""
+    engine.node_normal_forces(tension_n, d_azi, d_inc, sin_inc, weight_n, out_node_n)
 
 
-@jit
 def stribeck_mu(mu_kinetic: float, mu_static: float, speed_m_s: float, v_s: float) -> float:
-    """μ(VEL) = μ_k + (μ_s − μ_k)·exp(−(VEL/v_s)²); equals μ_k when μ_s = μ_k."""
-    if mu_static == mu_kinetic:
-        return mu_kinetic
-    x = speed_m_s / v_s
-    return mu_kinetic + (mu_static - mu_kinetic) * math.exp(-x * x)
+    """μ(VEL) = μ_k + (μ_s − μ_k)·exp(−(VEL/v_s)²); equals μ_k when μ_s = μ_k (the engine's)."""
+    return engine.stribeck_mu(mu_kinetic, mu_static, speed_m_s, v_s)
 
 
 def wrap_pi(angle_rad: np.ndarray) -> np.ndarray:
