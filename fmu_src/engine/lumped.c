@@ -242,7 +242,7 @@ ds_lumped *ds_lumped_new(const ds_lumped_model *model, double dt_s, char *err, s
     }
     if (ds_lumped_check_params(&model->p, err, err_len) != 0) return NULL;
     double dt = dt_s > 0.0 ? dt_s : model->p.dt_s;
-    if (!(dt > 0.0) || !isfinite(dt)) {
+    if (!(dt > 0.0) || !isfinite(dt) || isnan(dt_s)) {
         ds_lumped_error(err, err_len, "internal step must be > 0 and finite, got %.17g", dt_s);
         return NULL;
     }

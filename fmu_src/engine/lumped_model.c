@@ -441,6 +441,10 @@ ds_lumped_model *ds_lumped_model_load(const unsigned char *bytes, size_t len, ch
                         rw->count < 2 ? "rop_wob_n" : "rop_speed_rad_s");
         goto fail;
     }
+    if (rw->count > UINT64_MAX / rs->count) {
+        ds_lumped_error(err, err_len, "record rop_m_s: table size overflows");
+        goto fail;
+    }
     const ds_lumped_record *rr = need(&c, "rop_m_s", DS_LUMPED_KIND_FLOAT64,
                                       rw->count * rs->count, err, err_len);
     if (rr == NULL) goto fail;
