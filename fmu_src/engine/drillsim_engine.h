@@ -121,6 +121,9 @@ typedef struct {
 } ds_diagnostics;
 
 DS_API void ds_sim_diagnostics(const ds_sim *sim, ds_diagnostics *out);
+/* Active-set iterations summed over every internal step the kernel took, probes and replays
+ * of the guards included (for the cost per iteration in benchmarks; not part of the state). */
+DS_API double ds_sim_total_iterations(const ds_sim *sim);
 
 /* Run-time parameters (DS_ERR_INPUT outside their range; they take effect at the next step):
  * the internal step within the model's [dt_min_s, dt_max_s]; the cased and open-hole kinetic

@@ -664,6 +664,7 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
         sc[S_DP] = dp_now;
         sc[S_ROP] = rop;
         sc[S_BIT_SPEED] = bit_speed;
+        s->v.total_iterations += (double)it;
         if ((double)it > sc[S_ITER_MAX])
             sc[S_ITER_MAX] = (double)it;
         if (!converged)

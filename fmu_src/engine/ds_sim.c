@@ -852,6 +852,11 @@ DS_API void ds_sim_diagnostics(const ds_sim *sim, ds_diagnostics *out)
     out->steps = sim->v.sc[S_STEPS];
 }
 
+DS_API double ds_sim_total_iterations(const ds_sim *sim)
+{
+    return sim ? sim->v.total_iterations : 0.0;
+}
+
 /* ------------------------------------------------------------------ run-time parameters */
 
 DS_API ds_status ds_sim_set_dt(ds_sim *sim, double dt_s, char *err, size_t err_len)

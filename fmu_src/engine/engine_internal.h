@@ -127,6 +127,7 @@ typedef struct {
     long long nc_run, nc_check, chatter_runs, refine_left, refine_level, refined_steps;
     long long cure_level;
     double static_hook_load_n;
+    double total_iterations; /* active-set iterations of every kernel step (not in the state) */
     double sc[N_SCALARS];
     double par[N_PARAMS];
     int factor_next;
