@@ -39,6 +39,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "survey": Key("vertical", str, doc="survey CSV (path relative to the case, or bundled)"),
         "casing_shoe_md_ft": Key(0.0, NUM, 0, 1e6, "casing shoe MD; above it `friction.cased`"),
         "hole_depth_ft": Key(None, NUM, 0, 1e6, "hole depth at start (default: the bit depth)"),
+        "casing_sections": Key([], list, doc="[{top_md_ft, shoe_md_ft, friction, id_in, "
+                               "name}, ...] casing sections, each with its own friction "
+                               "factor (default friction.cased); friction.intervals win"),
     },
     "string": {
         "components": Key(None, (str, list), doc="string CSV, or a list of component tables"),
@@ -84,6 +87,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "top_drive_inertia_lbm_ft2": Key(25000.0, NUM, 0, 1e8, "top-drive rotating inertia"),
         "max_hook_load_lbf": Key(1.0e6, NUM, 1, 1e8, "draw-works capacity (PI output limit)"),
         "top_drive_torque_limit_ftlbf": Key(40000.0, NUM, 1, 1e7, "top-drive torque limit"),
+        "top_drive_no_load_torque_ftlbf": Key([], list, doc="[[rpm, ft·lbf], ...] the top "
+                                              "drive's own torque turning no string (linear "
+                                              "in rpm between points; none: 0): part of a "
+                                              "measured surface torque"),
     },
     "damping": {
         "rayleigh_alpha_per_s": Key(0.01, NUM, 0, 1e3, "α_c in C = α_c M + β_c K (thesis 0.01)"),

@@ -234,6 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .cli_slide import register as register_slide
 
     register_slide(sub)  # slide-study, kpi
+    from .cli_rigdata import register as register_rigdata
+
+    register_rigdata(sub)  # import, calibrate
     return ap
 
 

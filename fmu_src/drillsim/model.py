@@ -24,7 +24,7 @@ from .motor import MotorModel
 from .resources import resolve
 from .survey import Trajectory, load_survey
 from .torque_drag import element_geometry
-from .units import FT, IN, LB_PER_FT3, LBF, LBF_PER_IN, LBM_FT2, PPG, PSI, RPM, G
+from .units import FT, FTLBF, IN, LB_PER_FT3, LBF, LBF_PER_IN, LBM_FT2, PPG, PSI, RPM, G
 
 
 @dataclass(frozen=True)
@@ -179,7 +179,8 @@ def _components(case: Case) -> list[ds.Component]:
         where = f"string.components[{i}]"
         if not isinstance(row, dict):
             raise DrillsimError("each component must be a table", case.source, where)
-        unknown = set(row) - {"component", "length_ft", "od_in", "id_in", "contact_in", "joints"}
+        unknown = set(row) - {"component", "length_ft", "od_in", "id_in", "contact_in", "joints",
+                              "weight_lb_per_ft"}
         if unknown:
             raise DrillsimError(f"unknown key(s) {', '.join(sorted(unknown))}", case.source, where)
         missing = [k for k in ("component", "length_ft", "od_in") if k not in row]
@@ -188,7 +189,8 @@ def _components(case: Case) -> list[ds.Component]:
         if not isinstance(row["component"], str):
             raise DrillsimError("component must be a string", case.source, where)
         num = {k: _inline_number(row[k], case.source, f"{where}.{k}")
-               for k in ("length_ft", "od_in", "id_in", "contact_in", "joints")
+               for k in ("length_ft", "od_in", "id_in", "contact_in", "joints",
+                         "weight_lb_per_ft")
                if row.get(k) is not None}
         joints = num.get("joints")
         if joints is not None and not joints.is_integer():
@@ -196,9 +198,66 @@ def _components(case: Case) -> list[ds.Component]:
                                 f"{where}.joints")
         comps.append(ds.make_component(
             row["component"], num["length_ft"], num["od_in"], num.get("id_in", 0.0),
-            num.get("contact_in"), None if joints is None else int(joints), case.source, where))
+            num.get("contact_in"), None if joints is None else int(joints), case.source, where,
+            num.get("weight_lb_per_ft")))
     ds.check_string(comps, case.source)
     return comps
+
+
+def no_load_torque_nm(case: Case, rpm: np.ndarray | float) -> np.ndarray:
+    """The top drive's own torque [N·m] at ``rpm`` (|rpm|, sign of rpm) from
+    ``rig.top_drive_no_load_torque_ftlbf``: linear between the points, flat beyond them,
+    zero at 0 rpm, 0 everywhere when the table is empty."""
+    table = case.value("rig", "top_drive_no_load_torque_ftlbf")
+    where = "rig.top_drive_no_load_torque_ftlbf"
+    pts = []
+    for i, row in enumerate(table):
+        if (not isinstance(row, list) or len(row) != 2
+                or not all(_finite_number(x) for x in row)):
+            raise DrillsimError("must be [[rpm, ftlbf], ...]", case.source, f"{where}[{i}]")
+        if not (0 < row[0] <= 1000 and 0 <= row[1] <= 1e5):
+            raise DrillsimError("needs 0 < rpm <= 1000 and 0 <= ftlbf <= 1e5", case.source,
+                                f"{where}[{i}]")
+        pts.append((float(row[0]), float(row[1])))
+    r = np.asarray(rpm, dtype=float)
+    if not pts:
+        return np.zeros_like(r)
+    pts.sort()
+    xs = np.array([0.0] + [p[0] for p in pts])
+    ys = np.array([0.0] + [p[1] for p in pts]) * FTLBF
+    return np.sign(r) * np.interp(np.abs(r), xs, ys)
+
+
+def casing_sections(case: Case) -> list[tuple[float, float, float]]:
+    """``well.casing_sections`` as friction rows ``(top_m, shoe_m, μ)``, top down; a section
+    without ``friction`` takes ``friction.cased``."""
+    rows = []
+    for i, sec in enumerate(case.value("well", "casing_sections")):
+        where = f"well.casing_sections[{i}]"
+        if not isinstance(sec, dict):
+            raise DrillsimError("each casing section must be a table {top_md_ft, shoe_md_ft, "
+                                "friction, id_in, name}", case.source, where)
+        unknown = set(sec) - {"top_md_ft", "shoe_md_ft", "friction", "id_in", "name"}
+        if unknown:
+            raise DrillsimError(f"unknown key(s) {', '.join(sorted(unknown))}", case.source,
+                                where)
+        if "shoe_md_ft" not in sec:
+            raise DrillsimError("missing key shoe_md_ft", case.source, where)
+        top = _inline_number(sec.get("top_md_ft", 0.0), case.source, f"{where}.top_md_ft")
+        shoe = _inline_number(sec["shoe_md_ft"], case.source, f"{where}.shoe_md_ft")
+        mu = _inline_number(sec.get("friction", case.value("friction", "cased")), case.source,
+                            f"{where}.friction")
+        if "id_in" in sec and not 0 < _inline_number(sec["id_in"], case.source,
+                                                     f"{where}.id_in") <= 60:
+            raise DrillsimError("id_in must be > 0 and <= 60", case.source, f"{where}.id_in")
+        if not 0 <= top < shoe <= 1e6:
+            raise DrillsimError(f"needs 0 <= top_md_ft < shoe_md_ft <= 1e6, got {top:g} and "
+                                f"{shoe:g}", case.source, where)
+        if not 0 <= mu <= 2:
+            raise DrillsimError(f"friction must be in [0, 2], got {mu:g}", case.source,
+                                f"{where}.friction")
+        rows.append((top * FT, shoe * FT, mu))
+    return rows
 
 
 def build_model(case: Case) -> Model:
@@ -230,6 +289,11 @@ def build_model(case: Case) -> Model:
         ka = e_mod * area / length
         kt = g_mod * polar / length
     mass_a = rho * area * length
+    # a nominal weight per length (tool joints included) replaces ρ·A in weight and mass
+    given_weight = (np.isfinite(mesh.elem_weight_kg_m) if mesh.elem_weight_kg_m is not None
+                    else np.zeros(length.size, dtype=bool))
+    if given_weight.any():
+        mass_a = np.where(given_weight, mesh.elem_weight_kg_m * length, mass_a)
     inertia_t = rho * polar * length
     if v["string"]["include_internal_mud_mass"]:
         inner_area = math.pi / 4 * mesh.elem_id_m**2
@@ -252,7 +316,9 @@ def build_model(case: Case) -> Model:
     mass_to.diag[0] += j_td
     buoyancy = 1.0 - rho_mud / rho
 
-    intervals = []
+    no_load_torque_nm(case, 0.0)  # checks rig.top_drive_no_load_torque_ftlbf
+    # casing sections first: friction.intervals, later in the table, win where they overlap
+    intervals = casing_sections(case)
     for i, row in enumerate(v["friction"]["intervals"]):
         where = f"friction.intervals[{i}]"
         if (not isinstance(row, list) or len(row) != 3
@@ -266,10 +332,8 @@ def build_model(case: Case) -> Model:
     bit_comp = ds.bit_component(comps)
     d_bit_in = v["bit"]["diameter_in"]
     if d_bit_in is None:
-        if bit_comp is None:
-            raise DrillsimError("no bit component in the string: give bit.diameter_in", src,
-                                "bit.diameter_in")
-        d_bit = bit_comp.od_m
+        # no bit: an open-ended string (tubing, pipe), its bottom face the last OD
+        d_bit = bit_comp.od_m if bit_comp is not None else comps[-1].od_m
     else:
         d_bit = d_bit_in * IN
 
@@ -295,7 +359,10 @@ def build_model(case: Case) -> Model:
         mass_torsion=mass_to, stiff_torsion=stiff_t,
         rayleigh_alpha=v["damping"]["rayleigh_alpha_per_s"],
         rayleigh_beta=v["damping"]["rayleigh_beta_s"],
-        elem_buoyed_weight_n=rho * G * area * length * buoyancy,
+        elem_buoyed_weight_n=np.where(
+            given_weight, np.nan_to_num(mesh.elem_weight_kg_m if mesh.elem_weight_kg_m
+                                        is not None else 0.0) * G * length * buoyancy,
+            rho * G * area * length * buoyancy),
         block_mass_kg=block_mass, top_drive_inertia_kgm2=j_td,
         mu_kinetic_intervals=intervals, mu_cased=v["friction"]["cased"],
         mu_open=v["friction"]["open_hole"],
