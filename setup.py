@@ -3,8 +3,9 @@
 ``pip install .`` / ``pip install -e .`` compile every ``fmu_src/engine/*.c`` into the package as
 ``drillsim/_native/libdrillsim_engine.{so,dylib,dll}`` at install time, with the C compiler from
 the ``ziglang`` wheel (a build requirement: no system compiler needed), falling back to ``$CC``
-or ``cc`` where ziglang has no wheel. The C sources are shipped too, as
-``drillsim/_native/src/`` (the native FMU builder compiles them per platform).
+or ``cc`` where ziglang has no wheel. The C sources are shipped too, with the FMU wrapper's
+(``fmu_src/native/``), as ``drillsim/_native/src/`` (the native FMU builder compiles them per
+platform).
 
 After editing the C sources in a checkout installed editable, ``python setup.py
 --engine-inplace`` rebuilds the library in place (any setuptools; no reinstall).
@@ -24,6 +25,7 @@ from setuptools.command.build_ext import build_ext
 
 ROOT = Path(__file__).resolve().parent
 ENGINE_SRC = ROOT / "fmu_src" / "engine"
+FMU_WRAPPER_SRC = ROOT / "fmu_src" / "native"  # shipped, not compiled here (native_fmu.py)
 PACKAGE = ROOT / "fmu_src" / "drillsim"
 CFLAGS = ["-std=c11", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror",
           "-fvisibility=hidden"]
@@ -92,13 +94,18 @@ def compile_engine(out_dir: Path, temp: Path) -> list[Path]:
         args.append("-lm")
     print("drillsim: compiling the engine:", " ".join(args), flush=True)
     subprocess.run(args, check=True, env=env)
-    shutil.copyfile(tmp_lib, lib)  # replace, never half-written
+    # a new inode, renamed over the old: processes that have the old library loaded keep
+    # theirs (rewriting it in place would crash them), and it is never half-written
+    staged = out_dir / f".{library_name()}.new"
+    shutil.copyfile(tmp_lib, staged)
+    os.replace(staged, lib)
     written = [lib]
     src_dir = out_dir / "src"
     if src_dir.exists():
         shutil.rmtree(src_dir)
     src_dir.mkdir()
-    for f in (*sources, *headers):
+    wrapper = sorted(FMU_WRAPPER_SRC.glob("*.[ch]"))
+    for f in (*sources, *headers, *wrapper):
         shutil.copyfile(f, src_dir / f.name)
         written.append(src_dir / f.name)
     ignore = out_dir / ".gitignore"
