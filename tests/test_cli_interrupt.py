@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-SWEEP = ["sweep", "string1_step", "--md-ft", "2000:8000:500", "--method", "speed",
+SWEEP = ["sweep", "string1_step", "--md-ft", "2000:5000:250", "--method", "speed",
          "--workers", "1", "--quiet"]
 
 
@@ -99,7 +99,7 @@ def test_interrupted_sweep_resumes_without_recomputing(tmp_path: Path) -> None:
     assert proc.returncode == 130 and "Traceback" not in err
     assert err.strip().splitlines()[-1] == "drillsim: interrupted"
     partial = _rows(out)  # complete rows only: the file is replaced whole after each point
-    n_points = len(range(2000, 8001, 500))
+    n_points = len(range(2000, 5001, 250))
     assert 3 <= len(partial) < n_points
     assert all(r["error"] == "" and float(r["dead_time_s"]) > 0 for r in partial)
     assert _leftovers(tmp_path) == []

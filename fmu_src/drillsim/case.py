@@ -42,6 +42,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "casing_sections": Key([], list, doc="[{top_md_ft, shoe_md_ft, friction, id_in, "
                                "name}, ...] casing sections, each with its own friction "
                                "factor (default friction.cased); friction.intervals win"),
+        "extrapolate_survey": Key(False, bool, doc="allow a bit deeper than the last survey "
+                                  "station (the path goes on straight along its tangent)"),
     },
     "string": {
         "components": Key(None, (str, list), doc="string CSV, or a list of component tables"),
@@ -104,6 +106,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_iterations": Key(60, int, 1, 10000, "friction active-set iterations per step"),
         "refine_nonconverged": Key(True, bool, doc="take a run of non-converged steps at the "
                                    "finer dt that converges (false: stop with an error)"),
+        "allow_long_run": Key(False, bool, doc="run even when the estimated cost is over the "
+                              "budget (as drillsim run --force)"),
     },
     "controllers": {
         "hoist_bandwidth_rad_s": Key(2.0, NUM, 0.01, 100, "draw-works PI closed-loop bandwidth"),
@@ -241,6 +245,11 @@ def parse_case(raw: dict[str, Any], source: str = "<inline>", folder: Path | Non
     if values["string"]["components"] is None:
         raise DrillsimError("a drill string is required (a CSV name or component tables)",
                             source, "string.components")
+    sched = raw.get("schedule", {})
+    if "file" in sched and ("rows" in sched or "columns" in sched):
+        extra = "rows" if "rows" in sched else "columns"
+        raise DrillsimError(f"schedule.file and schedule.{extra} together: give the set points "
+                            "either in the CSV or inline, not both", source, "schedule.file")
     if values["friction"]["static_to_kinetic_ratio"] < 1.0:
         raise DrillsimError("must be >= 1", source, "friction.static_to_kinetic_ratio")
     return Case(values=values, source=source, folder=folder,
@@ -272,3 +281,145 @@ def schema_markdown() -> str:
                 rng = f"{lo}, {hi}"
             lines.append(f"| `{section}.{name}` | `{key.default!r}` | {rng} | {key.doc} |")
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- run planning
+
+#: Cost budget of one run without ``--force`` / ``solver.allow_long_run``: string nodes ×
+#: internal steps, and output rows (each held in memory until the CSV is written).
+MAX_NODE_STEPS = 2e9
+MAX_ROWS = 1_000_000
+#: Throughput used for the time estimate [node-steps per second]: the low end measured on a
+#: 2-core machine (13e6 for a 276-node string off bottom, 9.6e6 for 60,001 nodes).
+NODE_STEPS_PER_S = 5e6
+#: Memory per output row (a dict of ~21 floats) [bytes], measured.
+ROW_BYTES = 2400
+#: A bit deeper than the last survey station by more than this [ft] needs extrapolation.
+SURVEY_REACH_TOL_FT = 0.01
+
+
+def input_files(case: Case) -> list[Path]:
+    """The files a case reads: itself, its survey, string CSV and schedule CSV (those that
+    resolve; a name that does not resolve is reported when it is loaded)."""
+    from .resources import resolve
+
+    files = [Path(case.source)] if Path(case.source).is_file() else []
+    v = case.values
+    refs = [(v["well"]["survey"], "survey"), (v["string"]["components"], "string"),
+            (v["schedule"]["file"], "schedule")]
+    for name, kind in refs:
+        if isinstance(name, str):
+            try:
+                files.append(resolve(name, kind, case.folder))
+            except DrillsimError:
+                continue
+    return files
+
+
+def check_survey_reach(case: Case, bit_depth_m: float, survey_end_m: float,
+                       survey: str) -> None:
+    """A bit deeper than the survey's last station is an error unless
+    ``well.extrapolate_survey`` asks for the straight-line extension."""
+    from .units import FT
+
+    over_ft = (bit_depth_m - survey_end_m) / FT
+    if over_ft > SURVEY_REACH_TOL_FT and not case.value("well", "extrapolate_survey"):
+        key = "string.bit_depth_ft" if case.value("string", "bit_depth_ft") is not None \
+            else "string.components"
+        raise DrillsimError(f"bit depth {bit_depth_m / FT:,.1f} ft is {over_ft:,.1f} ft below "
+                            f"the last station of survey {survey!r} ({survey_end_m / FT:,.1f} "
+                            "ft MD); extend the survey or set well.extrapolate_survey = true "
+                            "(straight along the last tangent)", case.source, key)
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What ``drillsim run`` will do: times actually used [s], rows, cost estimate."""
+
+    end_time_s: float
+    control_interval_s: float
+    output_interval_s: float
+    steps: int
+    rows: int
+    node_steps: float
+    notes: tuple[str, ...] = ()
+
+    @property
+    def estimated_wall_s(self) -> float:
+        return self.node_steps / NODE_STEPS_PER_S
+
+    @property
+    def estimated_row_bytes(self) -> float:
+        return self.rows * ROW_BYTES
+
+    def cost_text(self) -> str:
+        wall = self.estimated_wall_s
+        t = f"{wall / 3600:.1f} h" if wall >= 3600 else f"{wall / 60:.1f} min" if wall >= 60 \
+            else f"{wall:.0f} s"
+        return (f"{self.node_steps:.3g} node-steps (estimated {t} at "
+                f"{NODE_STEPS_PER_S:.0e} node-steps/s) and {self.rows:,} output rows "
+                f"(~{self.estimated_row_bytes / 2**30:.2f} GiB in memory)")
+
+
+def plan_run(case: Case, n_nodes: int, end_time_s: float | None, default_end_s: float,
+             where: str = "--end-time") -> RunPlan:
+    """Check the run length against the control, output and solver intervals.
+
+    ``end_time_s`` (from the command line, or None for the case's) must lie in the case
+    file's range (0, 1e7] s and hold at least one control interval and one output interval;
+    an end time or output interval off the control grid is rounded to it, with a note that
+    echoes the value actually used. Raises DrillsimError naming the key or option.
+    """
+    src = case.source
+    h = case.value("solver", "control_interval_s")
+    out_dt = case.value("solver", "output_interval_s")
+    dt = case.value("solver", "dt_s")
+    if end_time_s is None:
+        end, where = default_end_s, "solver.end_time_s"
+    else:
+        end = float(end_time_s)
+        try:
+            _check_value(Key(None, NUM, 0, SCHEMA["solver"]["end_time_s"].hi, lo_open=True),
+                         end, src, where)
+        except DrillsimError as exc:
+            raise DrillsimError(exc.rule + " [s] (the case file's range for "
+                                "solver.end_time_s)", where=where) from None
+    notes = []
+    if end < h * (1 - 1e-9):
+        raise DrillsimError(f"end time {end:g} s is shorter than one control interval "
+                            f"(solver.control_interval_s = {h:g} s)", src, where)
+    steps = max(1, round(end / h))
+    if abs(steps * h - end) > 1e-9 * max(1.0, end):
+        notes.append(f"end time {end:g} s is not a whole number of control intervals "
+                     f"({h:g} s): simulating {steps * h:.9g} s")
+    every = max(1, round(out_dt / h))
+    if abs(every * h - out_dt) > 1e-9 * max(1.0, out_dt):
+        notes.append(f"solver.output_interval_s = {out_dt:g} s is not a whole number of "
+                     f"control intervals ({h:g} s): writing a row every {every * h:.9g} s")
+    if steps < every:
+        raise DrillsimError(f"end time {steps * h:g} s is shorter than the output interval "
+                            f"({every * h:g} s): only the t = 0 row would be written", src,
+                            where)
+    if steps % every:
+        notes.append(f"end time {steps * h:.9g} s is not a whole number of output intervals "
+                     f"({every * h:.9g} s): the last row is at {(steps // every) * every * h:.9g}"
+                     " s")
+    substeps = max(1, math.ceil(h / dt - 1e-9))
+    if abs(substeps * dt - h) > 1e-9 * h:
+        notes.append(f"solver.control_interval_s = {h:g} s is not a whole number of "
+                     f"solver.dt_s = {dt:g} s: internal steps of {h / substeps:.6g} s")
+    return RunPlan(end_time_s=steps * h, control_interval_s=h, output_interval_s=every * h,
+                   steps=steps, rows=steps // every + 1,
+                   node_steps=float(n_nodes) * steps * substeps, notes=tuple(notes))
+
+
+def check_budget(case: Case, plan: RunPlan, force: bool) -> None:
+    """Over the cost budget (``MAX_NODE_STEPS`` or ``MAX_ROWS``) needs ``--force`` or
+    ``solver.allow_long_run = true``; the message gives the estimated time and memory."""
+    if force or case.value("solver", "allow_long_run"):
+        return
+    if plan.node_steps > MAX_NODE_STEPS or plan.rows > MAX_ROWS:
+        raise DrillsimError(f"this run is over the budget ({MAX_NODE_STEPS:.0e} node-steps, "
+                            f"{MAX_ROWS:,} rows): {plan.cost_text()}; give --force or set "
+                            "solver.allow_long_run = true to go on", case.source,
+                            "solver.end_time_s")

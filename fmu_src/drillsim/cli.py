@@ -2,27 +2,48 @@
 
 Units: inputs and outputs that people read are oilfield units, named in every column
 (ft, in, lbf, ft·lbf, psi, ppg, gpm, rpm, ft/h, deg); the case files say so in their keys.
-Every command prints a one-line error and exits with status 2 on bad input.
+Every command prints a one-line error and exits with status 2 on bad input or any other
+failure (drillsim.cli_common.run_main); options take numbers within stated ranges; an output
+never replaces an input of the same command or anything but a regular file.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import DrillsimError, SimulationError
+from .cli_common import Number, Parser, outputs, protect, run_main
+from .errors import DrillsimError
+
+#: Modules that add subcommands, each with ``register(subparsers)`` (in help order).
+SUBCOMMAND_MODULES = ["cli_analysis", "cli_slide", "cli_fmu"]
+#: ``survey`` writes at most this many rows without --force.
+MAX_SURVEY_ROWS = 1_000_000
+#: ``cosim`` takes at most this many communication steps without --force.
+MAX_COSIM_STEPS = 2_000_000
 
 EPILOG = ("Units: ft, in, lbf, ft·lbf, psi, ppg, gpm, rpm, ft/h, deg at the edges (named in every "
           "column and key); SI inside. Case-file keys: see README, section 'Case files'.")
 
 
 def _cmd_survey(args: argparse.Namespace) -> int:
+    from .resources import resolve
     from .survey import load_survey, survey_table, write_survey_csv
+    from .units import FT
 
-    rows = survey_table(load_survey(args.survey), step_ft=args.step_ft)
+    protect([resolve(args.survey, "survey")])
+    outputs(("-o", args.output))
+    traj = load_survey(args.survey)
+    n_rows = (traj.md_end_m - traj.md_start_m) / FT / args.step_ft + len(traj)
+    if n_rows > MAX_SURVEY_ROWS and not args.force:
+        raise DrillsimError(f"{n_rows:,.0f} rows (~{n_rows * 90 / 2**20:,.0f} MiB of CSV) for "
+                            f"{(traj.md_end_m - traj.md_start_m) / FT:,.0f} ft at --step-ft "
+                            f"{args.step_ft:g}; at most {MAX_SURVEY_ROWS:,} without --force",
+                            where="--step-ft")
+    rows = survey_table(traj, step_ft=args.step_ft)
     if args.output:
         from .timeseries import atomic_write
 
@@ -51,13 +72,29 @@ def _progress_bar(total_s: float, enabled: bool):
 def _cmd_run(args: argparse.Namespace) -> int:
     import time
 
-    from .case import load_case
-    from .runner import ClosedLoop
+    from .case import check_budget, check_survey_reach, input_files, load_case, plan_run
+    from .model import build_model
+    from .runner import ClosedLoop, case_schedule
     from .timeseries import RUN_COLUMNS, plot_run, write_csv
 
     case = load_case(args.case)
+    protect(input_files(case))
+    out = Path(args.output) if args.output else Path(Path(case.source).stem + ".csv")
+    outputs(("-o", out), ("--plot", args.plot))
+    model = build_model(case)
+    check_survey_reach(case, model.bit_depth_m, model.trajectory.md_end_m,
+                       case.value("well", "survey"))
+    end = case.value("solver", "end_time_s")
+    default_end = end if end is not None else case_schedule(case).end_time_s + 10.0
+    plan = plan_run(case, model.n_nodes, args.end_time, default_end)
+    for note in plan.notes:
+        print(f"drillsim: warning: {note}", file=sys.stderr)
+    check_budget(case, plan, args.force)
+    if plan.estimated_wall_s > 60 or plan.rows > 100_000:
+        print(f"drillsim: note: {model.n_nodes} nodes, {plan.end_time_s:g} s: "
+              f"{plan.cost_text()}", file=sys.stderr)
     loop = ClosedLoop(case)
-    end = args.end_time if args.end_time is not None else loop.end_time
+    end = plan.end_time_s
     update, close = _progress_bar(end, not args.quiet and sys.stderr.isatty() or args.progress)
     start = time.perf_counter()
     try:
@@ -65,10 +102,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         close()
     wall = time.perf_counter() - start
-    out = Path(args.output) if args.output else Path(Path(case.source).stem + ".csv")
     write_csv(out, result.rows, RUN_COLUMNS)
-    msg = (f"{case.source}: {end:g} s simulated in {wall:.2f} s ({end / wall:.0f}x real time), "
-           f"{loop.sim.n} nodes; wrote {out}")
+    msg = (f"{case.source}: {end:g} s simulated in {wall:.2f} s "
+           f"({end / max(wall, 1e-9):.3g}x real time), {loop.sim.n} nodes, "
+           f"{len(result.rows)} rows every {plan.output_interval_s:g} s; wrote {out}")
     if args.plot:
         plot_run(result.rows, Path(args.plot), title=Path(case.source).stem)
         msg += f" and {args.plot}"
@@ -95,15 +132,17 @@ def _cmd_examples(args: argparse.Namespace) -> int:
 
 
 def _cmd_build_fmu(args: argparse.Namespace) -> int:
+    from .cli_common import out_folder
+
     root = Path(__file__).resolve().parents[2]
     script = root / "build_fmu.py"
     if not script.is_file():
         raise DrillsimError("build_fmu.py not found next to the package: build the FMUs from a "
                             "checkout of the project (python build_fmu.py)", str(script))
+    out = out_folder(args.out, "--out")
     sys.path.insert(0, str(root))
     import build_fmu  # type: ignore[import-not-found]
 
-    out = Path(args.out)
     for path in build_fmu.build_all(out):
         print(f"built {path}")
     if not args.no_systems:
@@ -130,14 +169,26 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
     from .cosim import connected_units, plot_results, run_system, write_results
     from .ssp import read_ssp
 
-    system = read_ssp(args.system)
+    if not Path(args.system).is_file():
+        raise DrillsimError("no such SSP file", args.system)
     replace = _pairs(args.replace, "--replace", "NAME=FILE.fmu")
     overrides = _pairs(args.set, "--set", "COMPONENT.VARIABLE=VALUE")
+    protect([args.system, *replace.values()])
+    out = Path(args.output) if args.output else Path(Path(args.system).stem + ".csv")
+    outputs(("-o", out), ("--plot", args.plot))
+    system = read_ssp(args.system)
     start = system.start_time
     stop = args.stop_time if args.stop_time is not None else system.stop_time
     if stop is None:
         raise DrillsimError("the SSP has no default stop time: give --stop-time", args.system)
+    if not stop > start:
+        raise DrillsimError(f"stop time {stop:g} s must be after the start time {start:g} s",
+                            args.system, "--stop-time")
     step = args.step if args.step is not None else system.step or 0.01
+    n_steps = (stop - start) / step
+    if n_steps > MAX_COSIM_STEPS and not args.force:
+        raise DrillsimError(f"{n_steps:,.0f} communication steps of {step:g} s; at most "
+                            f"{MAX_COSIM_STEPS:,} without --force", where="--step")
     show = not args.quiet and sys.stderr.isatty() or args.progress
     update, close = _progress_bar(stop - start, show and (stop - start) / step >= 1000)
     began = time.perf_counter()
@@ -148,7 +199,6 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
     finally:
         close()
     wall = time.perf_counter() - began
-    out = Path(args.output) if args.output else Path(Path(args.system).stem + ".csv")
     write_results(result, out)
     msg = (f"{args.system}: {stop - start:g} s simulated in {wall:.2f} s "
            f"({len(result['time']) - 1} steps of {step:g} s, {args.method}), "
@@ -162,8 +212,7 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="drillsim", description=__doc__.splitlines()[0],
-                                 epilog=EPILOG)
+    ap = Parser(prog="drillsim", description=__doc__.splitlines()[0], epilog=EPILOG)
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("survey", help="minimum-curvature table of a survey",
@@ -171,8 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "columns md_ft,inc_deg,azi_deg,north_ft,east_ft,tvd_ft,"
                        "dls_deg_per_100ft.", epilog=EPILOG)
     p.add_argument("survey", help="survey CSV (md_ft or md_m, inc_deg, azi_deg) or bundled name")
-    p.add_argument("--step-ft", type=float, default=30.0, help="MD step [ft] (default 30)")
+    p.add_argument("--step-ft", type=Number(0, 1e5, "ft", lo_open=True), default=30.0,
+                   help="MD step [ft], > 0 (default 30); more than "
+                   f"{MAX_SURVEY_ROWS:,} rows need --force")
     p.add_argument("-o", "--output", help="CSV file (default: standard output)")
+    p.add_argument("--force", action="store_true", help="write even a very long table")
     p.set_defaults(func=_cmd_survey)
 
     p = sub.add_parser("run", help="closed-loop run of a case's schedule",
@@ -183,7 +235,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("case", help="case TOML or bundled case name (see drillsim examples)")
     p.add_argument("-o", "--output", help="CSV file (default: CASE.csv here)")
     p.add_argument("--plot", help="also write a PNG of the main traces")
-    p.add_argument("--end-time", type=float, help="simulated time [s] (default: case)")
+    p.add_argument("--end-time", type=Number(0, 1e7, "s", lo_open=True),
+                   help="simulated time [s], (0, 1e7] as solver.end_time_s (default: case); "
+                   "at least one control and one output interval")
+    p.add_argument("--force", action="store_true",
+                   help="run even when the estimated cost is over the budget "
+                   "(as solver.allow_long_run)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
     p.set_defaults(func=_cmd_run)
@@ -208,9 +265,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "named COMPONENT.VARIABLE, in the FMUs' SI units (N, N.m, m, m/s, rad, "
                        "rad/s, m3/s, Pa; tool face in deg).", epilog=EPILOG)
     p.add_argument("system", help="SSP file (zip with SystemStructure.ssd and the FMUs)")
-    p.add_argument("--stop-time", type=float, help="end time [s] (default: the SSP's)")
-    p.add_argument("--step", type=float,
-                   help="communication step [s] (default: the SSP's, else 0.01)")
+    p.add_argument("--stop-time", type=Number(0, 1e7, "s", lo_open=True),
+                   help="end time [s], (0, 1e7] (default: the SSP's)")
+    p.add_argument("--step", type=Number(0, 100, "s", lo_open=True),
+                   help="communication step [s], (0, 100] (default: the SSP's, else 0.01)")
+    p.add_argument("--force", action="store_true",
+                   help=f"run even more than {MAX_COSIM_STEPS:,} steps")
     p.add_argument("--replace", action="append", metavar="NAME=FILE.fmu",
                    help="run FILE.fmu (same port names) in place of component NAME; "
                    "repeatable")
@@ -228,30 +288,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
     p.set_defaults(func=_cmd_cosim)
 
-    from .cli_analysis import register
-
-    register(sub)  # step-test, sweep, study
-    from .cli_slide import register as register_slide
-
-    register_slide(sub)  # slide-study, kpi
-    from .cli_rigdata import register as register_rigdata
-
-    register_rigdata(sub)  # import, calibrate
+    for name in SUBCOMMAND_MODULES:  # step-test, sweep, study; slide-study, kpi; ...
+        importlib.import_module(f"drillsim.{name}").register(sub)
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    warnings.simplefilter("default")
-    warnings.formatwarning = lambda msg, cat, *a, **k: f"drillsim: warning: {msg}\n"
-    try:
+    """``drillsim``: parse, run the subcommand, one-line errors (exit 2)."""
+    parser = build_parser()
+
+    def command() -> int:
+        args = parser.parse_args(argv)
         return int(args.func(args))
-    except (DrillsimError, SimulationError) as exc:
-        print(f"drillsim: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("drillsim: interrupted", file=sys.stderr)
-        return 130
+
+    return run_main(command)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,15 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from .cli_common import (
+    RPM_OPT,
+    WORKERS,
+    Number,
+    out_folder,
+    outputs,
+    protect,
+    scheduler_address,
+)
 from .errors import DrillsimError
 
 UNITS = ("Units: times s, speeds rpm, depths ft (bit depth = measured depth of the bit), angles "
@@ -27,13 +36,13 @@ def _show_progress(args: argparse.Namespace) -> bool:
 
 def _cmd_slide_test(args: argparse.Namespace) -> int:
     """``step-test --method slide``: T_d and τ of the tool face while sliding on bottom."""
-    from .case import load_case
     from .slide_test import slide_step_test
 
+    case = _checked_case(args)
     kwargs = {"move_deg": args.move_deg} if args.move_deg is not None else {}
     if args.flow_gpm:  # the slide needs the motor running: 400 gpm unless given
         kwargs["flow_gpm"] = args.flow_gpm
-    result = slide_step_test(load_case(args.case), rop_ft_per_h=args.rop_ft_per_h,
+    result = slide_step_test(case, rop_ft_per_h=args.rop_ft_per_h,
                              move_rpm=args.slide_move_rpm, **kwargs)
     summary = result.summary()
     if args.json:
@@ -54,13 +63,26 @@ def _cmd_slide_test(args: argparse.Namespace) -> int:
     return 0
 
 
+def _checked_case(args: argparse.Namespace):
+    """Load the case, protect its files, check the outputs and the survey's reach."""
+    from .case import check_survey_reach, input_files, load_case
+    from .model import build_model
+
+    case = load_case(args.case)
+    protect(input_files(case))
+    outputs(("--plot", getattr(args, "plot", None)))
+    model = build_model(case)
+    check_survey_reach(case, model.bit_depth_m, model.trajectory.md_end_m,
+                       case.value("well", "survey"))
+    return case
+
+
 def _cmd_step_test(args: argparse.Namespace) -> int:
     from .analysis import plot_step_test, step_test
-    from .case import load_case
 
     if args.method == "slide":
         return _cmd_slide_test(args)
-    case = load_case(args.case)
+    case = _checked_case(args)
     if args.wob_lbf is not None:  # bit on bottom: hole depth = bit depth
         from .model import build_model
         from .units import FT
@@ -103,19 +125,25 @@ def _cmd_step_test(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     import time
 
+    from .case import input_files, load_case
     from .sweep import make_spec, plot_sweep, run_sweep
 
     if args.md_ft is None and not args.set:
         raise DrillsimError("give --md-ft START:STOP:STEP and/or --set KEY=START:STOP:STEP",
                             where="sweep")
-    spec = make_spec(args.case, args.md_ft, args.set,
+    scheduler = scheduler_address(args.scheduler)
+    case = load_case(args.case)
+    protect(input_files(case))
+    out = Path(args.output) if args.output else Path(Path(case.source).stem + "_sweep.csv")
+    outputs(("-o", out), ("--plot", args.plot))
+    spec = make_spec(case, args.md_ft, args.set,
                      hole_offset_ft=None if args.on_bottom else args.off_bottom_ft,
                      method=args.method, rpm=args.rpm, move_deg=args.move_deg)
-    out = Path(args.output) if args.output else Path(Path(spec.case.source).stem + "_sweep.csv")
     n = len(spec.points())
     began = time.perf_counter()
-    rows = run_sweep(spec, workers=args.workers, scheduler=args.scheduler, output=out,
-                     resume=not args.no_resume, progress=_show_progress(args))
+    rows = run_sweep(spec, workers=args.workers, scheduler=scheduler, output=out,
+                     resume=not args.no_resume, progress=_show_progress(args),
+                     worker_timeout_s=args.worker_timeout)
     wall = time.perf_counter() - began
     failed = [r for r in rows if r.get("error")]
     msg = f"{spec.case.source}: {n} cases in {wall:.1f} s; wrote {out}"
@@ -134,20 +162,22 @@ def _cmd_study(args: argparse.Namespace) -> int:
     from .studies import STUDIES, run_studies
 
     names = list(STUDIES) if args.name == "all" else [args.name]
-    run_studies(names, Path(args.out), workers=args.workers, scheduler=args.scheduler,
+    scheduler = scheduler_address(args.scheduler)
+    run_studies(names, out_folder(args.out, "--out"), workers=args.workers, scheduler=scheduler,
                 progress=_show_progress(args), markdown=args.markdown)
     return 0
 
 
 def _step_options(p: argparse.ArgumentParser, method_default: str = "position") -> None:
-    p.add_argument("--rpm", type=float, default=60.0,
-                   help="top-drive speed of the step or of the move [rpm] (default 60)")
+    p.add_argument("--rpm", type=RPM_OPT, default=60.0,
+                   help="top-drive speed of the step or of the move [rpm], (0, 300] "
+                   "(default 60)")
     p.add_argument("--method", choices=("position", "speed", "slide"), default=method_default,
                    help="position: 0 -> RPM -> 0 move, housing angle (thesis); speed: 0 -> RPM "
                    "step, housing speed; slide: a small top-drive move while sliding on "
                    "bottom, tool face (step-test only; default %(default)s)")
-    p.add_argument("--move-deg", type=float,
-                   help="top-drive move of the position test [deg] (default: the steady "
+    p.add_argument("--move-deg", type=Number(0, 36000, "deg", lo_open=True),
+                   help="(0, 36000] top-drive move of the position test [deg] (default: the steady "
                    "wind-up twist plus one turn, rounded up to whole turns)")
 
 
@@ -164,13 +194,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "analytical_time_constant_s, method (plain, or --json with details).", epilog=UNITS)
     p.add_argument("case", help="case TOML or bundled case name")
     _step_options(p)
-    p.add_argument("--flow-gpm", type=float, default=0.0, help="pump flow [gpm] (default 0)")
-    p.add_argument("--rop-ft-per-h", type=float, default=60.0,
-                   help="--method slide: sliding ROP [ft/h] (default 60)")
-    p.add_argument("--slide-move-rpm", type=float, default=5.0,
+    p.add_argument("--flow-gpm", type=Number(0, 3000, "gpm"), default=0.0,
+                   help="pump flow [gpm], [0, 3000] (default 0)")
+    p.add_argument("--rop-ft-per-h", type=Number(0, 2000, "ft/h", lo_open=True), default=60.0,
+                   help="--method slide: sliding ROP [ft/h], (0, 2000] (default 60)")
+    p.add_argument("--slide-move-rpm", type=RPM_OPT, default=5.0,
                    help="--method slide: top-drive speed of the move [rpm] (default 5; the "
                    "move is --move-deg, default 90)")
-    p.add_argument("--wob-lbf", type=float,
+    p.add_argument("--wob-lbf", type=Number(0, 1e6, "lbf"),
                    help="put the bit on bottom and slack off this WOB [lbf] before the step")
     p.add_argument("--json", action="store_true", help="JSON with all details")
     p.add_argument("--plot", metavar="OUT.png",
@@ -190,13 +221,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", metavar="KEY=START:STOP:STEP",
                    help="sweep a numeric case key (e.g. friction.open_hole=0.1:0.5:0.1)")
     _step_options(p)
-    p.add_argument("--off-bottom-ft", type=float, default=50.0,
-                   help="hole depth = bit depth + this [ft] (default 50: off bottom)")
+    p.add_argument("--off-bottom-ft", type=Number(0, 10000, "ft"), default=50.0,
+                   help="hole depth = bit depth + this [ft], [0, 10000] (default 50: off bottom)")
     p.add_argument("--on-bottom", action="store_true", help="hole depth = bit depth")
-    p.add_argument("--workers", type=int, help="local worker processes (default: CPU count; "
-                   "1 = in this process)")
+    p.add_argument("--workers", type=WORKERS, help="local worker processes, 1-1024 (default: "
+                   "CPU count; 1 = in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask distributed scheduler (tcp://host:8786) instead of local processes")
+    p.add_argument("--worker-timeout", type=Number(1, 3600, "s"), default=20.0,
+                   help="--scheduler: give up (saving the finished rows, exit 3) after this "
+                   "long with no worker [s] (default 20)")
     p.add_argument("-o", "--output", help="CSV file (default: CASE_sweep.csv here)")
     p.add_argument("--plot", metavar="OUT.png", help="also plot T_d, tau, analytical tau")
     p.add_argument("--no-resume", action="store_true", help="recompute every point")
@@ -210,7 +244,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "every one and writes validation.md into --out.", epilog=UNITS)
     p.add_argument("name", choices=[*STUDIES, "all"], help="study name, or all")
     p.add_argument("--out", default="studies", help="output folder (default ./studies)")
-    p.add_argument("--workers", type=int, help="local worker processes for sweeps")
+    p.add_argument("--workers", type=WORKERS, help="local worker processes for sweeps")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler for sweeps")
     p.add_argument("--markdown", action="store_true",
                    help="also write validation.md (always with 'all')")

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
+from .cli_common import RPM_OPT, WORKERS, Number, out_folder
 from .errors import DrillsimError
 
 UNITS = ("Units: times s, angles deg, ROP ft/h. KPI rules: drillsim.kpi (time to orient: "
@@ -42,7 +42,7 @@ def _cmd_slide_study(args: argparse.Namespace) -> int:
     if unknown:
         raise DrillsimError(f"unknown scenario {unknown[0]!r}; known: {', '.join(SCENARIOS)}",
                             where="--scenario")
-    out = Path(args.out)
+    out = out_folder(args.out, "--out")
     executor = None if args.workers == 1 else ProcessPoolExecutor(max_workers=args.workers)
     try:
         _, rows = compare(names, RUNS, executor)
@@ -76,7 +76,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", action="append", metavar="NAME",
                    help="a scenario (repeatable; default all)")
     p.add_argument("--out", default="slide_study", help="output folder (default ./slide_study)")
-    p.add_argument("--workers", type=int, help="worker processes (default: CPU count; 1 = here)")
+    p.add_argument("--workers", type=WORKERS,
+                   help="worker processes, 1-1024 (default: CPU count; 1 = here)")
     p.set_defaults(func=_cmd_slide_study)
 
     p = subparsers.add_parser(
@@ -87,10 +88,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "DrillString tool_face, wob, top_drive_speed, hole_depth and the tool-face set point "
         "and command are needed).", epilog=UNITS)
     p.add_argument("runs", nargs="+", metavar="RUN.csv")
-    p.add_argument("--band-deg", type=float, default=15.0, help="orient band (default 15)")
-    p.add_argument("--hold-s", type=float, default=60.0, help="hold time (default 60)")
-    p.add_argument("--on-bottom-wob-lbf", type=float, default=100.0,
-                   help="sliding needs WOB >= this (default 100)")
-    p.add_argument("--max-slide-rpm", type=float, default=15.0,
+    p.add_argument("--band-deg", type=Number(0, 180, "deg", lo_open=True), default=15.0,
+                   help="orient band [deg], (0, 180] (default 15)")
+    p.add_argument("--hold-s", type=Number(0, 1e6, "s"), default=60.0,
+                   help="hold time [s], [0, 1e6] (default 60)")
+    p.add_argument("--on-bottom-wob-lbf", type=Number(0, 1e6, "lbf"), default=100.0,
+                   help="sliding needs WOB >= this [lbf], [0, 1e6] (default 100)")
+    p.add_argument("--max-slide-rpm", type=RPM_OPT, default=15.0,
                    help="sliding needs |top-drive rpm| <= this (default 15)")
     p.set_defaults(func=_cmd_kpi)

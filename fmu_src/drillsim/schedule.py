@@ -13,6 +13,9 @@ column              meaning                                                defau
 ``tool_face_deg``   tool-face set point [deg]; NaN = no tool-face control  NaN
 ==================  =====================================================  =========
 
+Ranges (``RANGES``, an error outside): time_s [0, 1e7] s, rop_ft_per_h [-10000, 10000],
+top_drive_rpm [-300, 300], flow_gpm [0, 3000], tool_face_deg [-720, 720] (wrapped).
+
 Before the first row's time every set point is at its default (zeros, tool face NaN).
 :meth:`Schedule.at` returns SI values under the port names of the Schedule FMU.
 """
@@ -33,6 +36,15 @@ __all__ = ["COLUMNS", "DEFAULTS", "SETPOINT_KEYS", "Schedule"]
 COLUMNS = ("time_s", "rop_ft_per_h", "top_drive_rpm", "flow_gpm", "tool_face_deg")
 #: Value of a column that is absent, and of every column before the first row.
 DEFAULTS = {"rop_ft_per_h": 0.0, "top_drive_rpm": 0.0, "flow_gpm": 0.0, "tool_face_deg": math.nan}
+#: Physical range of each column (inclusive, case-file units); a value outside is an error.
+RANGES = {"time_s": (0.0, 1e7), "rop_ft_per_h": (-10_000.0, 10_000.0),
+          "top_drive_rpm": (-300.0, 300.0), "flow_gpm": (0.0, 3000.0),
+          "tool_face_deg": (-720.0, 720.0)}
+RANGE_NOTES = {"time_s": "the case file's end-time cap",
+               "rop_ft_per_h": "block speed, tripping included: about 2.8 ft/s either way",
+               "top_drive_rpm": "top-drive speed rating, either direction",
+               "flow_gpm": "rig pumps: 3000 gal/min at most",
+               "tool_face_deg": "wrapped to [0, 360)"}
 #: Keys of :meth:`Schedule.at` (SI) and the column each comes from, with its factor to SI.
 SETPOINT_KEYS = {
     "block_velocity_setpoint": ("rop_ft_per_h", FT_PER_H),  # m/s, + downward
@@ -136,8 +148,10 @@ class Schedule:
             return v
         if not math.isfinite(v):
             raise DrillsimError(f"{col} must be finite, got {value!r}", source, where)
-        if col in ("time_s", "flow_gpm") and v < 0.0:
-            raise DrillsimError(f"{col} must be >= 0, got {v:g}", source, where)
+        lo, hi = RANGES[col]
+        if not lo <= v <= hi:
+            raise DrillsimError(f"{col} must be >= {lo:g} and <= {hi:g} ({RANGE_NOTES[col]}), "
+                                f"got {v:g}", source, where)
         if col == "tool_face_deg":
             v = v % 360.0
             if v >= 360.0:  # -1e-17 % 360 == 360.0

@@ -10,12 +10,23 @@ sorted by the swept values. A failing point keeps its parameters with an ``error
 NaN results; the others go on. The CSV is rewritten atomically after every finished point,
 so an interrupted sweep can be resumed: points already in the output file (without error)
 are skipped.
+
+Tasks carry the case and the CONTENTS of its survey, string and schedule files
+(:class:`PortableCase`), never the client's paths: a worker on another machine needs only
+drillsim installed. A Dask sweep never waits forever: the address is probed first (a few
+seconds; an HTTP answer is reported as the dashboard port, anything else that is not Dask
+as another protocol), and with no worker for ``worker_timeout_s`` the sweep stops, keeps
+the finished rows in the output and raises :class:`SweepAborted`.
 """
 
 from __future__ import annotations
 
+import copy
 import csv
 import math
+import socket
+import tempfile
+import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -23,8 +34,9 @@ from itertools import product
 from pathlib import Path
 from typing import Any
 
-from .case import SCHEMA, Case, load_case
+from .case import SCHEMA, Case, check_survey_reach, load_case, parse_case
 from .errors import DrillsimError, SimulationError
+from .resources import resolve
 
 #: First columns of the sweep CSV (INTERFACE.md §4), then the swept keys, then these extras.
 RESULT_COLUMNS = ("md_ft", "dead_time_s", "time_constant_s", "analytical_time_constant_s")
@@ -36,6 +48,17 @@ EXTRA_COLUMNS = (
 )
 MAX_POINTS = 100_000
 MD_KEY = "md_ft"
+#: Seconds to reach a scheduler (TCP connect, then its first bytes) and to join it.
+CONNECT_TIMEOUT_S = 3.0
+#: A sweep with no Dask worker for this long stops (finished rows saved) [s].
+WORKER_TIMEOUT_S = 20.0
+#: Case keys that name files, with the kind of file (resources.resolve).
+FILE_KEYS = (("well", "survey", "survey"), ("string", "components", "string"),
+             ("schedule", "file", "schedule"))
+
+
+class SweepAborted(DrillsimError):
+    """The sweep stopped before its end (workers or scheduler lost); rows so far are saved."""
 
 
 def parse_range(text: str, what: str = "--md-ft") -> list[float]:
@@ -156,10 +179,72 @@ def make_spec(case: Case | str | Path, md_ft: str | Sequence[float] | None = Non
                             "also --set them", where="--set")
     spec = SweepSpec(case, md, parsed, hole_offset_ft, dict(step_options))
     points = spec.points()
-    # validate the values of the first and last point against the schema (ranges)
+    # validate the first and last point: schema ranges, and the bit within the survey
+    from .model import build_model
+
     for point in (points[0], points[-1]):
-        case.with_overrides(spec.overrides(point))
+        c = case.with_overrides(spec.overrides(point))
+        if MD_KEY in point:
+            try:
+                model = build_model(c)
+            except DrillsimError:  # e.g. above the BHA: that point fails in its own row
+                continue
+            check_survey_reach(c, model.bit_depth_m, model.trajectory.md_end_m,
+                               c.value("well", "survey"))
     return spec
+
+
+# --------------------------------------------------------------------------- portable case
+
+
+@dataclass(frozen=True)
+class PortableCase:
+    """A case with the bytes of every file it names, for a worker that cannot see them.
+
+    ``files`` maps ``section.key`` to (file name, contents); :meth:`materialize` writes them
+    into a folder of the worker and points the keys there.
+    """
+
+    raw: dict[str, Any]
+    source: str
+    files: dict[str, tuple[str, str, bytes]]  # key -> (client's path, file name, bytes)
+
+    @classmethod
+    def of(cls, case: Case) -> PortableCase:
+        files = {}
+        for section, key, kind in FILE_KEYS:
+            name = case.values[section][key]
+            if isinstance(name, str):
+                path = resolve(name, kind, case.folder)
+                files[f"{section}.{key}"] = (str(path), path.name, path.read_bytes())
+        return cls(copy.deepcopy(case.raw_given), case.source, files)
+
+    def materialize(self, folder: Path) -> tuple[Case, dict[str, str]]:
+        """The case with its files written into ``folder``; and local path → client's path."""
+        raw = copy.deepcopy(self.raw)
+        names = {}
+        for dotted, (original, name, data) in self.files.items():
+            section, key = dotted.split(".")
+            local = Path(folder) / f"{section}_{key}_{name}"
+            local.write_bytes(data)
+            raw.setdefault(section, {})[key] = str(local)
+            names[str(local)] = original
+        return parse_case(raw, self.source, Path(folder)), names
+
+
+def run_portable_point(case: PortableCase, overrides: dict[str, Any], point: dict[str, float],
+                       step_options: dict[str, Any]) -> dict[str, Any]:
+    """:func:`run_point` in a worker from a :class:`PortableCase` (a temporary folder)."""
+    with tempfile.TemporaryDirectory(prefix="drillsim-task-") as folder:
+        try:
+            local, names = case.materialize(Path(folder))
+        except DrillsimError as exc:
+            return {**point, **{c: math.nan for c in RESULT_COLUMNS[1:]},
+                    "error": f"DrillsimError: {exc}"}
+        row = run_point(local, overrides, point, step_options)
+        for here, there in names.items():  # messages name the client's files
+            row["error"] = str(row.get("error", "")).replace(here, there)
+    return row
 
 
 # --------------------------------------------------------------------------- worker
@@ -191,19 +276,163 @@ def run_point(case: Case, overrides: dict[str, Any], point: dict[str, float],
 # --------------------------------------------------------------------------- running
 
 
-def dask_executor(address: str) -> tuple[Executor, Callable[[], None]]:
-    """A ``concurrent.futures`` executor on a Dask distributed scheduler (and its closer)."""
+def _split_address(address: str) -> tuple[str, str, int | None]:
+    """``[scheme://]host[:port]`` → (scheme, host, port or None)."""
+    scheme, sep, rest = address.strip().partition("://")
+    if not sep:
+        scheme, rest = "tcp", address.strip()
+    rest = rest.rstrip("/")
+    if rest.startswith("["):  # [IPv6]:port
+        host, _, tail = rest[1:].partition("]")
+        port = tail[1:] if tail.startswith(":") else ""
+    elif rest.count(":") == 1:
+        host, port = rest.split(":")
+    else:
+        host, port = rest, ""
+    if port == "":
+        return scheme, host, None
+    try:
+        return scheme, host, int(port)
+    except ValueError:
+        raise DrillsimError(f"{address!r}: the port {port!r} is not a number",
+                            where="--scheduler") from None
+
+
+def probe_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Raise DrillsimError within a few seconds unless a Dask scheduler answers at
+    ``tcp://HOST:PORT`` (other schemes are left to the Dask client and its timeout)."""
+    scheme, host, port = _split_address(address)
+    if scheme not in ("tcp", "tls", "ws", "wss", "ucx", "inproc"):
+        raise DrillsimError(f"{address!r}: unknown protocol {scheme!r} (expected "
+                            "tcp://HOST:PORT)", where="--scheduler")
+    if scheme != "tcp":
+        return
+    if not host:
+        raise DrillsimError(f"{address!r}: no host", where="--scheduler")
+    port = 8786 if port is None else port
+    if not 0 < port < 65536:
+        raise DrillsimError(f"{address!r}: port {port} out of range", where="--scheduler")
+    where = f"--scheduler {address}"
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout_s)
+    except socket.gaierror as exc:
+        raise DrillsimError(f"cannot resolve host {host!r} ({exc.strerror})",
+                            where=where) from None
+    except ConnectionRefusedError:
+        raise DrillsimError(f"connection refused: nothing listens on {host}:{port} (a "
+                            "scheduler listens on 8786 by default)", where=where) from None
+    except TimeoutError:
+        raise DrillsimError(f"no answer from {host}:{port} within {timeout_s:g} s",
+                            where=where) from None
+    except OSError as exc:
+        raise DrillsimError(f"cannot connect to {host}:{port} ({exc.strerror or exc})",
+                            where=where) from None
+    with sock:
+        sock.settimeout(min(timeout_s, 1.5))
+        try:  # a Dask server sends its handshake first, at once
+            first = sock.recv(4096)
+        except TimeoutError:
+            first = None
+        except OSError:
+            first = b""
+        if first and (b"compression" in first or b"pickle-protocol" in first):
+            return
+        if first is None:  # silent: is it an HTTP server (the dashboard)?
+            try:
+                sock.sendall(b"GET / HTTP/1.0\r\nHost: " + host.encode("ascii", "replace")
+                             + b"\r\n\r\n")
+                answer = sock.recv(64)
+            except OSError:
+                answer = b""
+            if answer.startswith(b"HTTP/"):
+                raise DrillsimError(f"{host}:{port} answers HTTP: this looks like the dashboard "
+                                    "port (8787 by default); give the scheduler's port (8786 by "
+                                    "default, tcp://HOST:8786)", where=where)
+            raise DrillsimError(f"{host}:{port} sent nothing in {min(timeout_s, 1.5):g} s: "
+                                "not a Dask scheduler", where=where)
+        shown = (first or b"")[:24]
+        raise DrillsimError(f"{host}:{port} speaks another protocol, not Dask (it sent "
+                            f"{shown!r})", where=where)
+
+
+def dask_client(address: str, worker_timeout_s: float = WORKER_TIMEOUT_S) -> Any:
+    """A Dask distributed client on a checked scheduler that has at least one worker."""
     try:
         from distributed import Client
     except ImportError:
         raise DrillsimError("--scheduler needs Dask distributed: pip install 'drillsim[dask]'",
                             where="--scheduler") from None
+    if not str(address).strip():
+        raise DrillsimError("empty scheduler address", where="--scheduler")
+    probe_scheduler(address)
+    import dask
+
     try:
-        client = Client(address, timeout="10s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise DrillsimError(f"cannot connect to the Dask scheduler {address!r} ({exc})",
-                            where="--scheduler") from None
+        with dask.config.set({"distributed.comm.timeouts.connect": f"{CONNECT_TIMEOUT_S}s"}):
+            client = Client(address, timeout=f"{2 * CONNECT_TIMEOUT_S}s")
+    except Exception as exc:  # OSError, TimeoutError, CommClosedError, protocol errors
+        raise DrillsimError(f"cannot connect to the Dask scheduler ({type(exc).__name__}: "
+                            f"{exc})", where=f"--scheduler {address}") from None
+    try:
+        client.wait_for_workers(1, timeout=worker_timeout_s)
+    except Exception:
+        client.close()
+        raise DrillsimError(f"the scheduler has no worker (waited {worker_timeout_s:g} s): "
+                            "start some with `dask worker ADDRESS`",
+                            where=f"--scheduler {address}") from None
+    return client
+
+
+def dask_executor(address: str) -> tuple[Executor, Callable[[], None]]:
+    """A ``concurrent.futures`` executor on a checked Dask scheduler (and its closer); the
+    studies use it. :func:`run_sweep` with ``scheduler`` also watches for lost workers."""
+    client = dask_client(address)
     return client.get_executor(pure=False), client.close
+
+
+def _run_on_dask(client: Any, submit: list[tuple[dict[str, float], tuple]],
+                 finished: Callable[[dict[str, float], dict[str, Any]], None],
+                 worker_timeout_s: float, address: str) -> None:
+    """Submit every task, hand each result to ``finished``; SweepAborted when no worker is
+    left for ``worker_timeout_s`` or the scheduler is gone (the finished rows were handed
+    over by then)."""
+    from distributed import wait
+
+    futures = {client.submit(run_portable_point, *args, pure=False): p for p, args in submit}
+    pending = set(futures)
+    alone_since: float | None = None
+    try:
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            for fut in done:
+                p = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as exc:  # KilledWorker, unpickling, ...
+                    row = {**p, **{c: math.nan for c in RESULT_COLUMNS[1:]},
+                           "error": f"{type(exc).__name__}: {exc}".replace("\n", " ")}
+                finished(p, row)
+            if not pending:
+                break
+            try:
+                n_workers = len(client.nthreads())
+            except Exception as exc:
+                raise SweepAborted(f"lost the scheduler ({type(exc).__name__}); "
+                                   f"{len(pending)} points not done", where=address) from None
+            if n_workers:
+                alone_since = None
+            elif alone_since is None:
+                alone_since = time.monotonic()
+            elif time.monotonic() - alone_since > worker_timeout_s:
+                raise SweepAborted(f"no Dask worker for {worker_timeout_s:g} s (all lost?); "
+                                   f"{len(pending)} of {len(futures)} points not done",
+                                   where=address)
+    finally:
+        if pending:
+            client.cancel(list(pending))
 
 
 def _key(point: dict[str, Any], keys: Sequence[str]) -> tuple[float, ...]:
@@ -239,10 +468,19 @@ def columns_for(spec: SweepSpec) -> list[str]:
 
 def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | None = None,
               executor: Executor | None = None, output: Path | None = None,
-              resume: bool = True, progress: bool = False) -> list[dict[str, Any]]:
-    """Run every point; returns the rows sorted by the swept values (CSV written if output)."""
+              resume: bool = True, progress: bool = False,
+              worker_timeout_s: float = WORKER_TIMEOUT_S) -> list[dict[str, Any]]:
+    """Run every point; returns the rows sorted by the swept values (CSV written if output).
+
+    ``scheduler`` (a Dask address) or ``executor`` run the points elsewhere, each task with
+    the case's file contents (:class:`PortableCase`); ``workers`` = 1 runs them here. A Dask
+    sweep left without workers for ``worker_timeout_s`` raises SweepAborted after saving.
+    """
     from .timeseries import write_csv
 
+    if scheduler is not None and not str(scheduler).strip():
+        raise DrillsimError("empty scheduler address: give tcp://HOST:PORT or no scheduler",
+                            where="--scheduler")
     points = spec.points()
     keys = spec.keys
     cols = columns_for(spec)
@@ -262,33 +500,37 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | N
 
     if workers is not None and workers < 1:
         raise DrillsimError(f"must be >= 1, got {workers}", where="--workers")
-    close: Callable[[], None] = lambda: None  # noqa: E731
     own = executor is None
     bar = None
-    if progress:
-        from tqdm import tqdm
+    client = None
 
-        bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="case",
-                   desc="sweep", leave=False)
+    def finished(p: dict[str, float], row: dict[str, Any]) -> None:
+        rows[_key(p, keys)] = row
+        save()
+        if bar is not None:
+            bar.update(1)
+
     try:
         if todo and executor is None:
             if scheduler:
-                executor, close = dask_executor(scheduler)
-            elif workers == 1:
-                executor = None
-            else:
+                client = dask_client(scheduler, worker_timeout_s)
+            elif workers != 1:
                 executor = ProcessPoolExecutor(max_workers=workers)
-        if todo and executor is None:  # in-process, serial
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="case",
+                       desc="sweep", leave=False)
+        portable = PortableCase.of(spec.case) if todo and (client or executor) else None
+        tasks = [(p, (portable, spec.overrides(p), p, spec.step_options)) for p in todo]
+        if client is not None:
+            _run_on_dask(client, tasks, finished, worker_timeout_s, f"--scheduler {scheduler}")
+        elif todo and executor is None:  # in-process, serial
             for p in todo:
-                rows[_key(p, keys)] = run_point(spec.case, spec.overrides(p), p,
-                                                spec.step_options)
-                save()
-                if bar is not None:
-                    bar.update(1)
+                finished(p, run_point(spec.case, spec.overrides(p), p, spec.step_options))
         elif todo:
             futures: dict[Future, dict[str, float]] = {
-                executor.submit(run_point, spec.case, spec.overrides(p), p, spec.step_options): p
-                for p in todo}
+                executor.submit(run_portable_point, *args): p for p, args in tasks}
             for fut in as_completed(futures):
                 p = futures[fut]
                 try:
@@ -296,17 +538,23 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | N
                 except Exception as exc:  # a worker died or could not unpickle: keep going
                     row = {**p, **{c: math.nan for c in RESULT_COLUMNS[1:]},
                            "error": f"{type(exc).__name__}: {exc}".replace("\n", " ")}
-                rows[_key(p, keys)] = row
-                save()
-                if bar is not None:
-                    bar.update(1)
+                finished(p, row)
         save()
+    except SweepAborted as exc:
+        save()
+        where = f"; {len(rows)} finished rows saved in {output} (run again to resume)" \
+            if output is not None else ""
+        raise SweepAborted(exc.rule + where, exc.source, exc.where) from None
     finally:
         if bar is not None:
             bar.close()
         if own and executor is not None and isinstance(executor, ProcessPoolExecutor):
             executor.shutdown(wait=True, cancel_futures=True)
-        close()
+        if client is not None:
+            try:
+                client.close(timeout=CONNECT_TIMEOUT_S)
+            except Exception:  # the scheduler may be gone already
+                pass
     return ordered()
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -47,14 +48,140 @@ def to_row(record: dict[str, float]) -> dict[str, float]:
     return row
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Write through a temporary file in the same folder, then rename: never half a file."""
+#: Files the running command reads (registered by the CLI): an output may not replace them.
+_PROTECTED: set[str] = set()
+#: A temporary file left by a killed writer is removed by the next write to the same path
+#: once its writer (the process id in its name) is gone, or after this long [s].
+STALE_TMP_S = 3600.0
+
+
+def protect_inputs(paths: Iterable[str | os.PathLike[str]]) -> None:
+    """Register the input files of this command: ``atomic_write`` refuses to replace them."""
+    for p in paths:
+        try:
+            _PROTECTED.add(os.path.realpath(p))
+        except (OSError, ValueError):
+            continue
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def check_output(path: str | os.PathLike[str], what: str = "output") -> Path:
+    """Refuse an output path that is an input of this command or not a regular file.
+
+    Raises DrillsimError naming the path and the rule; returns the path. The folder is
+    created if missing (as ``atomic_write`` does) and must be writable.
+    """
+    from .errors import DrillsimError
+
     path = Path(path)
+    if str(path) == "" or path.name in ("", ".", ".."):
+        raise DrillsimError(f"{what} must name a file", str(path))
+    if os.path.realpath(path) in _PROTECTED:
+        raise DrillsimError(f"{what} would overwrite an input of this command: give another "
+                            "file name", str(path))
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        st = None
+    except NotADirectoryError:
+        raise DrillsimError(f"cannot use as {what}: a folder on its path is a file, not a "
+                            "folder", str(path)) from None
+    except OSError as exc:
+        raise DrillsimError(f"cannot use as {what} ({exc.strerror})", str(path)) from None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        raise DrillsimError(f"{what} is {_kind(st.st_mode)}: drillsim writes regular files "
+                            "only (it never writes through to a device, FIFO or folder)",
+                            str(path))
+    return path
+
+
+def _umask() -> int:
+    try:  # Linux: read it without changing it (os.umask would race with other threads)
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True
+    return True
+
+
+def clean_stale_temporaries(path: Path) -> list[Path]:
+    """Remove ``.NAME.PID.XXXX.tmp`` files of ``path`` whose writer is gone (killed mid-write)
+    or that are older than ``STALE_TMP_S``; returns what was removed."""
+    import time
+
+    removed = []
+    prefix = f".{path.name}."
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        name = entry.name
+        if not (name.startswith(prefix) and name.endswith(".tmp")):
+            continue
+        middle = name[len(prefix):-len(".tmp")].split(".")
+        try:
+            pid = int(middle[0]) if len(middle) == 2 else None
+            age = time.time() - entry.stat(follow_symlinks=False).st_mtime
+            if not entry.is_file(follow_symlinks=False):
+                continue
+        except (ValueError, OSError):
+            continue
+        if (pid is not None and not _alive(pid)) or age > STALE_TMP_S:
+            try:
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+            except OSError:
+                pass
+    return removed
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Write through a temporary file in the same folder, then rename: never half a file.
+
+    The target must be a regular file or missing, and not an input of the running command
+    (``check_output``). A new file gets the mode ``0666 & ~umask``; an existing file keeps
+    its mode. Temporaries are named ``.NAME.PID.XXXX.tmp``; one left by a killed writer is
+    removed by the next write to the same path (``clean_stale_temporaries``).
+    """
+    path = check_output(Path(path))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    clean_stale_temporaries(path)
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except FileNotFoundError:
+        mode = 0o666 & ~_umask()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp",
+                               dir=path.parent)
+    try:
+        os.fchmod(fd, mode)
+    finally:
+        os.close(fd)
     try:
         write(Path(tmp))
+        check_output(path)  # it may have become a FIFO or an input meanwhile
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
