@@ -10,10 +10,11 @@
  * a cutting damper, a motor's reactive torque or a torsional Coulomb element; the hole cut
  * implicitly (Newton on the hole depth).
  */
+#include "engine_internal.h"
+
 #include <math.h>
 #include <string.h>
 
-#include "engine_internal.h"
 
 void ds_newmark_coefficients(double dt, double alpha, double delta, double co[9])
 {

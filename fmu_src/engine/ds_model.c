@@ -3,12 +3,20 @@
  * (port of survey.Trajectory.at, torque_drag.element_geometry and Model.friction_factors /
  * Model.gravity_axial_n). All SI.
  */
+#include "engine_internal.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "engine_internal.h"
+#if defined(_WIN32)
+#include <wchar.h>
+#define WIN32_LEAN_AND_MEAN
+#define NOMINMAX
+#include <windows.h>
+#endif
+
 
 #define MAGIC "DRILLSIM-MODEL\0\0"
 #define HEADER_LEN 24u
@@ -451,13 +459,32 @@ DS_API ds_model *ds_model_load(const unsigned char *bytes, size_t len, char *err
     return load(bytes, len, "model file", err, err_len);
 }
 
+/* fopen of a UTF-8 path (Windows: converted to UTF-16 for _wfopen) */
+static FILE *open_utf8(const char *path)
+{
+#if defined(_WIN32)
+    int wlen = MultiByteToWideChar(CP_UTF8, MB_ERR_INVALID_CHARS, path, -1, NULL, 0);
+    if (wlen <= 0)
+        return NULL;
+    wchar_t *wpath = (wchar_t *)malloc((size_t)wlen * sizeof(wchar_t));
+    if (wpath == NULL)
+        return NULL;
+    MultiByteToWideChar(CP_UTF8, MB_ERR_INVALID_CHARS, path, -1, wpath, wlen);
+    FILE *f = _wfopen(wpath, L"rb");
+    free(wpath);
+    return f;
+#else
+    return fopen(path, "rb");
+#endif
+}
+
 DS_API ds_model *ds_model_load_file(const char *path, char *err, size_t err_len)
 {
     if (path == NULL) {
         ds_set_err(err, err_len, "model file: no path given");
         return NULL;
     }
-    FILE *f = fopen(path, "rb");
+    FILE *f = open_utf8(path);
     if (f == NULL) {
         ds_set_err(err, err_len, "%s: cannot open the model file", path);
         return NULL;
@@ -599,11 +626,11 @@ void ds_trajectory_at(const ds_model *m, size_t n, const double *md, double *inc
         double a_azi = py_mod(atan2(t[1], t[0]), TWO_PI) + 0.0;
         if (a_azi >= TWO_PI)
             a_azi = 0.0;
-        size_t near = s < 0.5 ? i : i + 1;
+        size_t nearest = s < 0.5 ? i : i + 1;
         if (beyond)
-            near = ns - 1;
+            nearest = ns - 1;
         if (horiz < VERTICAL_BELOW)
-            a_azi = m->st_azi[near];
+            a_azi = m->st_azi[nearest];
         if (beyond || s == 0.0 || s == 1.0) {
             size_t k = (beyond || s == 1.0) ? i + 1 : i;
             a_inc = m->st_inc[k];

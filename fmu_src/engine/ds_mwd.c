@@ -5,12 +5,13 @@
  * fixed at creation (at most floor(latency/period) + 1 are ever pending), so memory is
  * bounded.
  */
+#include "engine_internal.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "engine_internal.h"
 
 #define MWD_MAGIC "DSMWD\0\0\0"
 #define MWD_HEADER 16u /* magic 8, version 4, capacity 4 */

@@ -3,12 +3,13 @@
  * sub-stepping, refinement and chatter bookkeeping, outputs, run-time parameters and the
  * state blob (port of simulator.py's Simulation; the same constants and messages).
  */
+#include "engine_internal.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "engine_internal.h"
 
 #define STATE_MAGIC "DSSTATE\0"
 #define STATE_HEADER 40u /* magic 8, version 4, reserved 4, fingerprint 8, n 8, payload 8 */

@@ -1,10 +1,11 @@
 /* Message helpers: error text and numbers formatted as Python formats them. */
+#include "engine_internal.h"
+
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
-#include "engine_internal.h"
 
 void ds_set_err(char *err, size_t err_len, const char *fmt, ...)
 {

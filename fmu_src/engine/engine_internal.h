@@ -7,6 +7,12 @@
 #ifndef DRILLSIM_ENGINE_INTERNAL_H
 #define DRILLSIM_ENGINE_INTERNAL_H
 
+/* MinGW: C99 printf formats (%zu, %lld) in messages, not the old msvcrt ones. This header is
+ * included first in every engine file, before <stdio.h>. */
+#if defined(_WIN32) && defined(__MINGW32__) && !defined(__USE_MINGW_ANSI_STDIO)
+#define __USE_MINGW_ANSI_STDIO 1
+#endif
+
 #include <stddef.h>
 #include <stdint.h>
 
