@@ -19,7 +19,7 @@ from .cli_common import Number, Parser, outputs, protect, run_main
 from .errors import DrillsimError
 
 #: Modules that add subcommands, each with ``register(subparsers)`` (in help order).
-SUBCOMMAND_MODULES = ["cli_analysis", "cli_slide", "cli_fmu"]
+SUBCOMMAND_MODULES = ["cli_analysis", "cli_slide", "cli_fmu", "cli_rigdata"]
 #: ``survey`` writes at most this many rows without --force.
 MAX_SURVEY_ROWS = 1_000_000
 #: ``cosim`` takes at most this many communication steps without --force.

@@ -1,8 +1,14 @@
 """Drill-string components (top to bottom) and their finite-element discretization.
 
-SI inside. Components come from a CSV (``component,length_ft,od_in,id_in,contact_in[,joints]``)
-or from inline case-file tables. Nodes sit at element ends (tool joints); node 0 is the top of
-the string (the top drive), the last node is the bit (bottom of the motor housing).
+SI inside. Components come from a CSV (``component,length_ft,od_in,id_in,contact_in[,joints]
+[,weight_lb_per_ft]``) or from inline case-file tables. Nodes sit at element ends (tool
+joints); node 0 is the top of the string (the top drive), the last node is the bit (bottom of
+the motor housing) or, for a string without a bit (tubing, open-ended pipe), its open end.
+
+``weight_lb_per_ft`` is the component's nominal weight in air per length *with its tool joints
+or couplings* (adjusted weight, as catalogues give it); when given it replaces the plain-pipe
+weight ρ_steel·A from OD/ID in the string's weight and axial mass (stiffness EA and GJ and the
+torsional inertia stay those of the pipe body).
 """
 
 from __future__ import annotations
@@ -16,15 +22,19 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DrillsimError
-from .units import FT, IN
+from .units import FT, IN, LBM
+
+MAX_WEIGHT_LB_FT = 2000.0  # heavier than any drill collar (11 in collar: ~300 lb/ft)
 
 PIPE_TYPES = {"drill_pipe"}
+#: the components ``string.bit_depth_ft`` may lengthen or shorten (see fit_to_bit_depth)
+ADJUSTABLE_TYPES = {"drill_pipe", "tubing"}
 MOTOR_TYPES = {"motor", "bent_housing_motor", "mud_motor", "pdm"}
 BIT_TYPES = {"bit", "pdc_bit", "roller_cone_bit", "tricone_bit"}
 COMPONENT_TYPES = PIPE_TYPES | MOTOR_TYPES | BIT_TYPES | {
     "hwdp", "drill_collar", "crossover", "flex_nonmag_collar", "nonmag_collar", "pulser_sub",
     "mwd_tool", "lwd_tool", "pony_collar", "stabilizer", "jar", "shock_sub", "float_sub",
-    "bit_sub", "reamer", "agitator", "sub",
+    "bit_sub", "reamer", "agitator", "sub", "tubing",
 }
 REQUIRED_COLUMNS = ("component", "length_ft", "od_in", "id_in", "contact_in")
 #: Physical bounds of a component (field units): length, OD/contact diameter, joint count.
@@ -43,6 +53,7 @@ class Component:
     id_m: float
     contact_m: float
     joints: int | None = None
+    weight_kg_m: float | None = None  # nominal mass per length with tool joints (in air)
 
     @property
     def area_m2(self) -> float:
@@ -79,6 +90,7 @@ def make_component(
     joints: int | None,
     source: str,
     where: str,
+    weight_lb_per_ft: float | None = None,
 ) -> Component:
     """Validate one component given in oilfield units and return it in SI."""
     kind = kind.strip().lower()
@@ -108,7 +120,14 @@ def make_component(
     if joints is not None and not 0 <= joints <= MAX_JOINTS:
         raise DrillsimError(f"joints must be >= 0 and <= {MAX_JOINTS}, got {joints}", source,
                             where)
-    comp = Component(kind, length_ft * FT, od_in * IN, id_in * IN, contact_in * IN, joints)
+    weight = None
+    if weight_lb_per_ft is not None:
+        if not (math.isfinite(weight_lb_per_ft) and 0 < weight_lb_per_ft <= MAX_WEIGHT_LB_FT):
+            raise DrillsimError(f"weight_lb_per_ft must be > 0 and <= {MAX_WEIGHT_LB_FT:g}, got "
+                                f"{weight_lb_per_ft:g}", source, where)
+        weight = weight_lb_per_ft * LBM / FT
+    comp = Component(kind, length_ft * FT, od_in * IN, id_in * IN, contact_in * IN, joints,
+                     weight)
     try:
         area, polar = comp.area_m2, comp.polar_moment_m4
     except OverflowError:
@@ -177,13 +196,16 @@ def load_string_csv(path: Path) -> list[Component]:
         joints = None
         if "joints" in col and cells[col["joints"]].strip():
             joints = _joints(cells[col["joints"]], source, where)
+        weight = None
+        if "weight_lb_per_ft" in col and cells[col["weight_lb_per_ft"]].strip():
+            weight = _number(cells[col["weight_lb_per_ft"]], source, where, "weight_lb_per_ft")
         components.append(make_component(
             cells[col["component"]],
             _number(cells[col["length_ft"]], source, where, "length_ft"),
             _number(cells[col["od_in"]], source, where, "od_in"),
             _number(cells[col["id_in"]], source, where, "id_in", default=0.0),
             None if contact_text == "" else _number(contact_text, source, where, "contact_in"),
-            joints, source, where,
+            joints, source, where, weight,
         ))
     check_string(components, source)
     return components
@@ -204,22 +226,44 @@ def check_string(components: list[Component], source: str) -> None:
 
 def fit_to_bit_depth(components: list[Component], bit_depth_m: float,
                      source: str) -> list[Component]:
-    """Lengthen or shorten the (first) drill pipe so the string's length equals the bit depth."""
+    """Make the string's length equal the bit depth the way a rig does it, at the top.
+
+    Rule: a deeper bit lengthens the uppermost drill pipe (or tubing, when the string has no
+    drill pipe): stands are added at surface. A shallower bit takes the length off the
+    uppermost drill pipe or tubing; when that is used up (length 0) the rest comes off the
+    next drill pipe or tubing below it, and so on (pulling out of hole lays the top joints
+    down first). Other components (HWDP, collars, BHA) are never cut: a bit shallower than
+    the string below the last adjustable pipe is an error. The adjusted components lose
+    their joint count (it no longer matches the length)."""
     total = sum(c.length_m for c in components)
-    pipes = [i for i, c in enumerate(components) if c.kind in PIPE_TYPES]
     if abs(total - bit_depth_m) < 1e-9:
         return list(components)
+    pipes = [i for i, c in enumerate(components) if c.kind in PIPE_TYPES]
+    if not pipes:
+        pipes = [i for i, c in enumerate(components) if c.kind in ADJUSTABLE_TYPES]
     if not pipes:
         raise DrillsimError("string.bit_depth_ft differs from the string length but the string "
-                            "has no drill_pipe to lengthen or shorten", source)
+                            "has no drill_pipe or tubing to lengthen or shorten", source)
+    out = list(components)
     i = pipes[0]
     new_length = components[i].length_m + bit_depth_m - total
-    if new_length < 0:
+    if bit_depth_m > total or (new_length >= 0 and i == min(
+            k for k, c in enumerate(components) if c.kind in ADJUSTABLE_TYPES)):
+        out[i] = replace(components[i], length_m=max(new_length, 0.0), joints=None)
+        return out
+    adjustable = [i for i, c in enumerate(components) if c.kind in ADJUSTABLE_TYPES]
+    take = total - bit_depth_m
+    for i in adjustable:
+        if take <= 0:
+            break
+        cut = min(take, out[i].length_m)
+        out[i] = replace(out[i], length_m=out[i].length_m - cut, joints=None)
+        take -= cut
+    if take > 1e-9:
+        fixed = total - sum(components[i].length_m for i in adjustable)
         raise DrillsimError(
-            f"string.bit_depth_ft {bit_depth_m / FT:.1f} is shallower than the BHA below the "
-            f"drill pipe ({(total - components[i].length_m) / FT:.1f} ft)", source)
-    out = list(components)
-    out[i] = replace(components[i], length_m=new_length, joints=None)
+            f"string.bit_depth_ft {bit_depth_m / FT:.1f} is shallower than the string without "
+            f"its drill pipe and tubing ({fixed / FT:.1f} ft)", source)
     return out
 
 
@@ -241,6 +285,8 @@ class Mesh:
     elem_component: np.ndarray
     node_contact_radius_m: np.ndarray
     components: tuple[Component, ...]
+    #: nominal mass per length with tool joints (kg/m), NaN where not given (use ρ·A)
+    elem_weight_kg_m: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -279,6 +325,8 @@ def discretize(components: list[Component], element_length_m: float) -> Mesh:
         elem_component=comp_idx,
         node_contact_radius_m=node_contact / 2.0,
         components=tuple(components),
+        elem_weight_kg_m=np.array([np.nan if components[i].weight_kg_m is None
+                                   else components[i].weight_kg_m for i in comp_of]),
     )
 
 
