@@ -3,9 +3,12 @@
 Parameter ``table``: a schedule CSV (path, or the name of a bundled schedule) or a case TOML
 (path or bundled case name: its ``[schedule]``). Outputs, SI: ``block_velocity_setpoint``
 [m/s, + downward], ``top_drive_speed_setpoint`` [rad/s], ``pump_flow`` [m³/s],
-``tool_face_setpoint`` [deg; NaN when the schedule has no tool-face column]. After
-doStep(t, h) the outputs are the set points in force at t + h (a row holds from its own time
-on; times within 1e-9 relative count as reached).
+``tool_face_setpoint`` [deg] and the Boolean ``tool_face_active`` (false while no tool-face
+set point is in force: a NaN row, before the first row, or no tool-face column; the set point
+then holds the last one in force, 0 if none: no output is ever NaN,
+``drillsim.schedule.Schedule.port_values``). After doStep(t, h) the outputs are the set
+points in force at t + h (a row holds from its own time on; times within 1e-9 relative count
+as reached).
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ from typing import Any
 import drillsim_fmu_common as common
 from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
-from pythonfmu.enums import Fmi2Causality, Fmi2Variability
-from pythonfmu.variables import String
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+from pythonfmu.variables import Boolean, String
 
 # a case's schedule is read through drillsim.runner, which loads numba: see there
 common.preload_native_libraries("scipy.linalg", "numba")
@@ -28,9 +31,12 @@ OUTPUTS = (
     ("block_velocity_setpoint", "m/s", "block velocity (ROP) set point, positive downward"),
     ("top_drive_speed_setpoint", "rad/s", "top-drive speed set point"),
     ("pump_flow", "m3/s", "pump flow set point"),
-    ("tool_face_setpoint", "deg", "tool-face set point (NaN: no tool-face control)"),
+    ("tool_face_setpoint", "deg",
+     "tool-face set point (held at the last one while tool_face_active is false)"),
 )
-STATE_VALUES = tuple(n for n, _, _ in OUTPUTS)
+BOOLEAN_OUTPUT = ("tool_face_active", "a tool-face set point is in force (false: no "
+                  "tool-face control)")
+STATE_VALUES = (*(n for n, _, _ in OUTPUTS), BOOLEAN_OUTPUT[0])
 
 
 def load_schedule(name: str) -> Any:
@@ -75,6 +81,11 @@ class Schedule(common.SlaveBasics, Fmi2Slave):
             "table", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
             description="schedule CSV or case TOML (a path or a bundled name)"))
         common.add_outputs(self, OUTPUTS)
+        self.tool_face_active = False
+        self.register_variable(Boolean(BOOLEAN_OUTPUT[0], causality=Fmi2Causality.output,
+                                       variability=Fmi2Variability.discrete,
+                                       initial=Fmi2Initial.exact,
+                                       description=BOOLEAN_OUTPUT[1]))
 
     def exit_initialization_mode(self) -> None:
         common.initialize(self, "Schedule", self._initialize)
@@ -91,8 +102,8 @@ class Schedule(common.SlaveBasics, Fmi2Slave):
 
     def _set_outputs(self, t: float) -> None:
         t_eff = t + 1e-9 * max(1.0, abs(t))
-        for name, value in self._schedule.at(t_eff).items():
-            setattr(self, name, float(value))
+        for name, value in self._schedule.port_values(t_eff).items():
+            setattr(self, name, value if isinstance(value, bool) else float(value))
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         return common.step(self, current_time, step_size,

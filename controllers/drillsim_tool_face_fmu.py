@@ -1,9 +1,12 @@
 """ToolFaceController.fmu: sampled move-and-wait tool-face controller (INTERFACE.md §2), the
 law of ``drillsim.control.ToolFaceController``.
 
-Inputs ``tool_face_setpoint`` [deg; NaN = no tool-face control], ``tool_face_mwd`` [deg, the
-late, sampled MWD value; NaN = no sample yet], ``top_drive_angle`` [rad, unwrapped]; output
-``top_drive_speed_setpoint`` [rad/s] (0 when no move is under way) and ``moving``.
+Inputs ``tool_face_setpoint`` [deg], ``tool_face_active`` (Boolean, default true; false = no
+tool-face control, the set point's value is ignored: the Schedule's "off"), ``tool_face_mwd``
+[deg, the late, sampled MWD value], ``top_drive_angle`` [rad, unwrapped]; output
+``top_drive_speed_setpoint`` [rad/s] (0 when no move is under way) and ``moving``. No output
+is ever NaN. For masters that still send NaN, a NaN set point also means "off" and a NaN MWD
+value "no sample yet".
 
 A new MWD sample is recognised by a change of value (the controller has no separate
 "new sample" port). The output starts at 0: the first doStep is the first decision, so
@@ -29,8 +32,9 @@ from pythonfmu.variables import Boolean, Integer
 _RPM = 0.10471975511965977  # rad/s per rpm (SI default values below only)
 
 INPUTS = (
-    ("tool_face_setpoint", "deg", "tool-face set point (NaN: no tool-face control)"),
-    ("tool_face_mwd", "deg", "tool face reported by the MWD (NaN: no sample yet)"),
+    ("tool_face_setpoint", "deg", "tool-face set point (ignored while tool_face_active is "
+                                  "false)"),
+    ("tool_face_mwd", "deg", "tool face reported by the MWD"),
     ("top_drive_angle", "rad", "measured top-drive angle, unwrapped"),
 )
 NAN_OK = ("tool_face_setpoint", "tool_face_mwd")
@@ -60,7 +64,9 @@ PARAMETERS = (
      "wait dead_time + settle_factor * time_constant after a move; 0: designed"),
     ("mwd_latency", "s", 5.0, "mwd_latency_s", 1.0, "MWD latency (sample time = arrival - it)"),
 )
-STATE_VALUES = tuple(n for n, _, _ in INPUTS) + (OUTPUT[0], "moving")
+ACTIVE = ("tool_face_active", "tool-face control on (false: the set point is ignored, no "
+          "moves)")
+STATE_VALUES = tuple(n for n, _, _ in INPUTS) + (ACTIVE[0], OUTPUT[0], "moving")
 
 
 class ToolFaceController(common.SlaveBasics, Fmi2Slave):
@@ -76,6 +82,10 @@ class ToolFaceController(common.SlaveBasics, Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         defaults = self.begin_block("ToolFaceController", INPUTS, PARAMETERS)
+        self.tool_face_active = True
+        self.register_variable(Boolean(ACTIVE[0], causality=Fmi2Causality.input,
+                                       variability=Fmi2Variability.discrete,
+                                       description=ACTIVE[1]))
         self.max_corrections = int(defaults.get("max_corrections", 2))
         self.register_variable(Integer("max_corrections", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,
@@ -132,7 +142,7 @@ class ToolFaceController(common.SlaveBasics, Fmi2Slave):
         common.finite_inputs(((n, getattr(self, n)) for n, _, _ in INPUTS), allow_nan=NAN_OK)
         self.top_drive_speed_setpoint = self._ctrl.step(
             float(self.tool_face_setpoint), float(self.tool_face_mwd),
-            float(self.top_drive_angle), step_size)
+            float(self.top_drive_angle), step_size, active=bool(self.tool_face_active))
         self.moving = bool(self._ctrl.moving)
 
     def _get_fmu_state(self) -> dict[str, Any]:

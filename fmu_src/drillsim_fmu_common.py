@@ -154,13 +154,16 @@ def _unit_spec(spec: str | tuple[str, str | None]) -> tuple[str, str | None]:
     return spec, DEFAULT_DISPLAY_UNIT.get(spec)
 
 
-def finish_model_description(root: Element, units: Mapping[str, str | tuple[str, str | None]]
+def finish_model_description(root: Element, units: Mapping[str, str | tuple[str, str | None]],
+                             feedthrough: Mapping[str, Iterable[str]] | None = None
                              ) -> Element:
-    """Add ``unit``/``displayUnit`` to every Real and a <UnitDefinitions> block.
+    """Add ``unit``/``displayUnit`` to every Real, a <UnitDefinitions> block and the
+    <ModelStructure> output dependencies (:func:`set_model_structure`).
 
     ``units`` maps each Real variable's name to its SI unit (display unit by default from
     ``DEFAULT_DISPLAY_UNIT``) or to ``(unit, display_unit)``. A Real without a unit is an
-    error (the build must not silently produce a unit-less variable).
+    error (the build must not silently produce a unit-less variable). ``feedthrough``: see
+    :func:`set_model_structure` (default: no output depends on an input of the same time).
     """
     base_factor, display = _unit_factors()
     used: set[str] = set()
@@ -204,6 +207,54 @@ def finish_model_description(root: Element, units: Mapping[str, str | tuple[str,
         if child.tag in ("ModelExchange", "CoSimulation"):
             index = i + 1
     root.insert(index, defs)
+    set_model_structure(root, feedthrough or {})
+    return root
+
+
+def set_model_structure(root: Element, feedthrough: Mapping[str, Iterable[str]]) -> Element:
+    """Write <ModelStructure>: every output as an <Unknown> of <Outputs> with its
+    ``dependencies`` (1-based indices of ModelVariables), outputs whose ``initial`` is not
+    "exact" also under <InitialUnknowns> (FMI 2.0 §2.2.8).
+
+    ``feedthrough`` maps an output to the variables (inputs) its value at a communication
+    point depends on *at that same point* (direct feedthrough). Every drillsim block and
+    plant computes its outputs in doStep from the inputs of the previous communication
+    point and holds them (a sampled-data block: setting an input never changes an output
+    before the next doStep), so the default, ``dependencies=""`` for every output, is the
+    truth; a master then finds no algebraic loop in a plant-controller loop. Without the
+    attribute FMI reads "depends on every input".
+    """
+    variables = root.find("ModelVariables")
+    if variables is None:
+        raise ValueError("modelDescription has no ModelVariables")
+    index: dict[str, int] = {}
+    outputs: list[tuple[str, Element]] = []
+    for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+        index[sv.get("name", "")] = i
+        if sv.get("causality") == "output":
+            outputs.append((sv.get("name", ""), sv))
+    unknown = set(feedthrough) - {name for name, _ in outputs}
+    if unknown:
+        raise ValueError(f"feedthrough for variables that are not outputs: {sorted(unknown)}")
+
+    def deps(name: str) -> str:
+        try:
+            return " ".join(str(index[v]) for v in feedthrough.get(name, ()))
+        except KeyError as exc:
+            raise ValueError(f"output {name!r} depends on an unknown variable {exc}") from None
+
+    for old in root.findall("ModelStructure"):
+        root.remove(old)
+    structure = SubElement(root, "ModelStructure")
+    if outputs:
+        outs = SubElement(structure, "Outputs")
+        for name, _ in outputs:
+            SubElement(outs, "Unknown", {"index": str(index[name]), "dependencies": deps(name)})
+    initial = [(n, sv) for n, sv in outputs if sv.get("initial", "calculated") != "exact"]
+    if initial:
+        inits = SubElement(structure, "InitialUnknowns")
+        for name, _ in initial:
+            SubElement(inits, "Unknown", {"index": str(index[name]), "dependencies": deps(name)})
     return root
 
 
@@ -245,10 +296,13 @@ class SlaveBasics:
     the model description from ``UNITS``, the start time kept in ``_time``."""
 
     UNITS: dict[str, str] = {}
+    #: output -> inputs it depends on at the same communication point (none: all are
+    #: computed in doStep and held, see :func:`set_model_structure`)
+    FEEDTHROUGH: dict[str, tuple[str, ...]] = {}
 
     def to_xml(self, model_options: dict[str, str] | None = None):
         return finish_model_description(super().to_xml(model_options or {}),  # type: ignore[misc]
-                                        self.UNITS)
+                                        self.UNITS, self.FEEDTHROUGH)
 
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:

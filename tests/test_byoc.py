@@ -12,6 +12,8 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
+import re
+import shutil
 import subprocess
 import sys
 import warnings
@@ -78,7 +80,13 @@ def acme(tmp_path_factory) -> dict[str, Path]:
     script.write_text(source, encoding="utf-8")
     typo = _pythonfmu_build(script, typo_dir)
     rpm = _with_unit(good, typo_dir / "AcmeRpm.fmu", "top_drive_speed", "rpm")
-    return {"good": good, "typo": typo, "rpm": rpm}
+    # a controller without a ``ti`` parameter (its integral time has another name)
+    noti_dir = tmp_path_factory.mktemp("byoc_noti")
+    source = EXAMPLE.read_text(encoding="utf-8").replace("AcmeTopDriveSpeed", "AcmeNoTi")
+    script = noti_dir / "acme_noti_controller.py"
+    script.write_text(re.sub(r"\bti\b", "integral_time", source), encoding="utf-8")
+    noti = _pythonfmu_build(script, noti_dir)
+    return {"good": good, "typo": typo, "rpm": rpm, "noti": noti}
 
 
 @pytest.fixture(scope="module")
@@ -267,3 +275,55 @@ def test_doc_lists_the_example_verbatim():
     doc = DOC.read_text(encoding="utf-8")
     listing = "```python\n" + EXAMPLE.read_text(encoding="utf-8").rstrip("\n") + "\n```"
     assert listing in doc, "docs/bring_your_own_controller.md: the listing differs from the file"
+
+
+# =========================================================================== §4 of the doc
+
+_SECTION_4_RUN = r"""
+import sys, warnings
+from drillsim.cli import main
+warnings.simplefilter("always")
+exec(compile(open(sys.argv[1]).read(), "doc section 4", "exec"))
+code = main(["cosim", "build/byoc/rotary_step_acme.ssp", "--stop-time", "12", "-o",
+             "acme.csv", "--quiet"])
+print("SECTION-4-DONE", code, flush=True)
+"""
+
+
+def _section_4_script() -> str:
+    """The first Python listing of §4 of the doc, verbatim."""
+    doc = DOC.read_text(encoding="utf-8")
+    section = doc[doc.index("## 4. "):doc.index("## 5. ")]
+    return section.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+@pytest.mark.parametrize("variant", ["good", "noti"])
+def test_doc_section_4_writes_and_runs_the_system(variant, acme, rotary_step, tmp_path):
+    """§4's script as printed (it expects build/systems/rotary_step.ssp and
+    build/byoc/AcmeTopDriveSpeed.fmu), with the example and with a controller that has no
+    ``ti``: the latter's ``TopDrivePI.ti`` is left out with a warning; both files run."""
+    (tmp_path / "build" / "systems").mkdir(parents=True)
+    (tmp_path / "build" / "byoc").mkdir()
+    shutil.copy(rotary_step, tmp_path / "build" / "systems" / "rotary_step.ssp")
+    shutil.copy(acme[variant], tmp_path / "build" / "byoc" / "AcmeTopDriveSpeed.fmu")
+    script = tmp_path / "section4.py"
+    script.write_text(_section_4_script(), encoding="utf-8")
+    proc = subprocess.run([sys.executable, "-c", _SECTION_4_RUN, str(script)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "DRILLSIM_FMU_QUIET": "1"})
+    done = "SECTION-4-DONE 0" in proc.stdout
+    if proc.returncode != 0 and not (done and EXIT_ABORT in proc.stderr):
+        pytest.fail(f"section 4 failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n"
+                    f"{proc.stderr[-3000:]}")
+    assert done, proc.stderr[-3000:]
+    written = read_ssp(tmp_path / "build" / "byoc" / "rotary_step_acme.ssp")
+    stock = read_ssp(rotary_step)
+    warned = "lack the parameter(s) TopDrivePI.ti;" in proc.stderr
+    if variant == "good":
+        assert written.parameters == stock.parameters and not warned, proc.stderr[-2000:]
+    else:
+        assert warned, proc.stderr[-2000:]
+        assert written.parameters == {k: v for k, v in stock.parameters.items()
+                                      if k != "TopDrivePI.ti"}
+    lines = (tmp_path / "acme.csv").read_text().splitlines()
+    assert len(lines) == 1 + 1201  # 12 s at 0.01 s, and the start

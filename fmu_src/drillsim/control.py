@@ -396,8 +396,8 @@ class ToolFaceController:
     without over-correcting; a model whose τ is too short predicts moves as done that are
     still on their way and over-corrects (the field's "chasing the tool face").
 
-    A NaN set point disables control (output 0, any move abandoned); a NaN MWD value means
-    "no sample yet". Output is 0 whenever no move is under way.
+    ``active=False`` or a NaN set point disables control (output 0, any move abandoned); a
+    NaN MWD value means "no sample yet". Output is 0 whenever no move is under way.
 
     ``gain`` in (0, 10]: with one move per trusted, settled sample the error shrinks by
     1 − gain·K per sample for a plant steady-state gain K (tool-face degrees per degree of
@@ -597,16 +597,19 @@ class ToolFaceController:
         top_drive_angle_rad: float,
         dt_s: float,
         new_sample: bool | None = None,
+        active: bool = True,
     ) -> float:
         """Advance by ``dt_s`` [s]; return the top-drive speed set point [rad/s, clockwise +].
 
         ``new_sample``: True when the MWD value is a new sample (None: detect a change of
-        value). Angles: set point and MWD [deg], top drive [rad, unwrapped].
+        value). ``active``: False = no tool-face control, the set point's value is ignored
+        (the ports' "off"; a NaN set point means the same). Angles: set point and MWD [deg],
+        top drive [rad, unwrapped].
         """
         s = self._s
         dt = _dt(dt_s)
         theta = _finite(top_drive_angle_rad, "top_drive_angle_rad")
-        sp = float(tool_face_setpoint_deg)
+        sp = float(tool_face_setpoint_deg) if active else math.nan
         mwd = float(tool_face_mwd_deg)
         if math.isinf(sp) or math.isinf(mwd):
             raise DrillsimError("tool faces must be finite or NaN", where="tool_face")

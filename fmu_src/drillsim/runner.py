@@ -8,6 +8,7 @@ steps of ``solver.dt_s``). The FMU closed loop does the same at its communicatio
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -16,7 +17,7 @@ from .control import HoistPI, ToolFaceController, TopDrivePI
 from .model import build_model
 from .resources import resolve
 from .rocking import TorqueRocking, case_rocking
-from .schedule import Schedule
+from .schedule import TOOL_FACE_ACTIVE, Schedule
 from .simulator import Simulation
 from .telemetry import MwdTelemetry
 from .timeseries import to_row
@@ -31,6 +32,15 @@ def case_schedule(case: Case) -> Schedule:
         return Schedule.from_csv(resolve(sched["file"], "schedule", case.folder))
     return Schedule.from_table({"columns": sched["columns"], "rows": sched["rows"]},
                                source=case.source)
+
+
+def _recorded(ports: dict[str, float | bool]) -> dict[str, float]:
+    """Set points as a run row records them: the ``tool_face_setpoint_deg`` column is empty
+    (NaN) while tool-face control is off (the CSV's "off", not a port value)."""
+    out = {k: float(v) for k, v in ports.items() if k != TOOL_FACE_ACTIVE}
+    if not ports[TOOL_FACE_ACTIVE]:
+        out["tool_face_setpoint"] = math.nan
+    return out
 
 
 @dataclass
@@ -83,19 +93,22 @@ class ClosedLoop:
         inputs = {"hook_load": self.tuning.hook_load_bias_n, "top_drive_torque": 0.0,
                   "pump_flow": 0.0}
         mwd_deg = self.telemetry.step(0.0, out["tool_face"])
-        sp = self.schedule.at(0.0)
-        rows.append(to_row({"time": 0.0, **out, **inputs, **sp, "tool_face_mwd": mwd_deg}))
+        sp = self.schedule.port_values(0.0)
+        rows.append(to_row({"time": 0.0, **out, **inputs, **_recorded(sp),
+                            "tool_face_mwd": mwd_deg}))
         for k in range(n_steps):
             t = k * h
-            sp = self.schedule.at(t)
+            # the Schedule block's ports: "off" is tool_face_active, never a NaN
+            sp = self.schedule.port_values(t)
             speed_sp = sp["top_drive_speed_setpoint"]
             angle = out["top_drive_angle"]  # rocking: the tool-face controller sees the centre
             if self.rocking is not None:
                 angle = self.rocking.centre_angle_of(angle)
-            if self.tool_face is not None:  # a NaN set point: no control, output 0
+            if self.tool_face is not None:  # not active: no control, output 0
                 speed_sp += self.tool_face.step(sp["tool_face_setpoint"], mwd_deg,
                                                 angle, h,
-                                                new_sample=self.telemetry.new_sample)
+                                                new_sample=self.telemetry.new_sample,
+                                                active=bool(sp[TOOL_FACE_ACTIVE]))
             if self.rocking is not None:
                 speed_sp = self.rocking.step(speed_sp, out["top_drive_angle"], h)
             inputs["hook_load"] = self.hoist.step(sp["block_velocity_setpoint"],
@@ -105,7 +118,7 @@ class ClosedLoop:
             out = sim.step(inputs["hook_load"], inputs["top_drive_torque"], inputs["pump_flow"], h)
             mwd_deg = self.telemetry.step(t + h, out["tool_face"])
             if (k + 1) % every == 0:
-                rows.append(to_row({"time": t + h, **out, **inputs, **sp,
+                rows.append(to_row({"time": t + h, **out, **inputs, **_recorded(sp),
                                     "top_drive_speed_setpoint": speed_sp,
                                     "tool_face_mwd": mwd_deg}))
             if progress is not None and k % 200 == 0:

@@ -17,7 +17,9 @@ Ranges (``RANGES``, an error outside): time_s [0, 1e7] s, rop_ft_per_h [-10000, 
 top_drive_rpm [-300, 300], flow_gpm [0, 3000], tool_face_deg [-720, 720] (wrapped).
 
 Before the first row's time every set point is at its default (zeros, tool face NaN).
-:meth:`Schedule.at` returns SI values under the port names of the Schedule FMU.
+:meth:`Schedule.at` returns SI values under the port names of the Schedule FMU (NaN = no
+tool-face control); :meth:`Schedule.port_values` is what the FMU puts on its ports, where
+"off" is the Boolean ``tool_face_active`` and the tool-face set point holds (never NaN).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from pathlib import Path
 from .errors import DrillsimError
 from .units import FT_PER_H, GPM, RPM
 
-__all__ = ["COLUMNS", "DEFAULTS", "SETPOINT_KEYS", "Schedule"]
+__all__ = ["COLUMNS", "DEFAULTS", "SETPOINT_KEYS", "TOOL_FACE_ACTIVE", "Schedule"]
 
 #: Allowed columns, in canonical order.
 COLUMNS = ("time_s", "rop_ft_per_h", "top_drive_rpm", "flow_gpm", "tool_face_deg")
@@ -52,6 +54,8 @@ SETPOINT_KEYS = {
     "pump_flow": ("flow_gpm", GPM),  # m³/s
     "tool_face_setpoint": ("tool_face_deg", 1.0),  # deg, [0, 360) or NaN
 }
+#: The Boolean port of :meth:`Schedule.port_values`: a tool-face set point is in force.
+TOOL_FACE_ACTIVE = "tool_face_active"
 
 
 def _fmt(v: float) -> str:
@@ -251,6 +255,25 @@ class Schedule:
         """
         row = self.row_at(t_s)
         return {key: row[col] * factor for key, (col, factor) in SETPOINT_KEYS.items()}
+
+    def port_values(self, t_s: float) -> dict[str, float | bool]:
+        """The Schedule block's ports at ``t_s`` [s]: :meth:`at` with "off" as a Boolean.
+
+        No port is ever NaN: ``tool_face_active`` is False while no tool-face set point is
+        in force (a NaN row, or before the first row, or no ``tool_face_deg`` column), and
+        ``tool_face_setpoint`` [deg] then holds the last set point in force before (0 if
+        there was none). Reals as :meth:`at`.
+        """
+        values: dict[str, float | bool] = dict(self.at(t_s))
+        sp = float(values["tool_face_setpoint"])
+        active = not math.isnan(sp)
+        if not active:
+            i = bisect.bisect_right(self._times, float(t_s)) - 1
+            column = self._values["tool_face_deg"]
+            sp = next((column[j] for j in range(i, -1, -1) if not math.isnan(column[j])), 0.0)
+        values["tool_face_setpoint"] = sp
+        values[TOOL_FACE_ACTIVE] = active
+        return values
 
     def __repr__(self) -> str:
         return f"Schedule(columns={list(self.columns)}, rows={len(self)})"

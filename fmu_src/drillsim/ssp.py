@@ -2,17 +2,33 @@
 
 An ``.ssp`` is a zip with ``SystemStructure.ssd`` (components, connectors, connections,
 parameter bindings, default experiment) and the FMUs under ``resources/``. The files written
-here run unchanged in three masters (INTERFACE.md §3):
+here run unchanged in four masters (INTERFACE.md §3):
 
 - ``drillsim cosim`` (:func:`drillsim.cosim.run_system`, Gauss–Seidel);
-- fmpy's ``simulate_ssp`` (Jacobi). It ignores the SSD's parameter bindings, so the same
-  values are also written as a parameter set ``resources/parameters.ssv`` (names
-  ``component.variable``): ``simulate_ssp(path, parameter_set=read_ssv(path,
-  resource=PARAMETER_SET))``. fmpy 0.3.32 cannot set String parameters from a parameter set;
-  :func:`drillsim.cosim.run_fmpy` works around that.
+- OMSimulator 2.1.3 (fixed-step master, Jacobi). It reads the system-level parameter set
+  and needs the ``org.openmodelica`` annotation of the system that selects its fixed-step
+  master (``oms:FixedStepMaster``, step = the default experiment's);
+- fmpy's ``simulate_ssp`` (Jacobi). It ignores the SSD's parameter bindings: pass the
+  parameter set, ``simulate_ssp(path, parameter_set=read_ssv(path,
+  resource=PARAMETER_SET))``;
 - libcosim (``libcosimpy``, Jacobi), which needs ``startElement``/``endElement`` on every
   connection, a type element on every connector, and reads the step size from the Open
-  Simulation Platform annotation of the default experiment; it applies the inline bindings.
+  Simulation Platform annotation of the default experiment.
+
+**Parameters.** One parameter set, ``resources/parameters.ssv`` (``PARAMETER_SET``, names
+``Component.variable``), bound at the system level: drillsim, OMSimulator and fmpy read it.
+libcosim reads bindings on components only (and no ``prefix``), so each component also
+carries its share inline, in a set of the same name, ``parameters`` (same values; a master
+that picks one named set, such as ecos, finds all of them).
+
+**String parameters** (``DrillString.case``, ``Schedule.table``) are in no binding: fmpy
+0.3.32 cannot set them and OMSimulator 2.1.3 does not read them (it logs an error for a
+String in an SSV or inline set). Portable way: a component with String parameters gets its
+own copy of the FMU inside the SSP whose defaults file carries them
+(:func:`fmu_with_defaults`, read by drillsim's FMUs at instantiation), so every master runs
+the same case and schedule. :func:`read_ssp` reads them back from the FMU copies, so
+``drillsim cosim --replace`` hands them to a replacement (the lumped plant gets
+``DrillString.case``).
 
 Only connected variables are declared as connectors (fmpy requires every declared input to be
 connected); String variables are never connectors (fmpy supports none), only parameters.
@@ -21,6 +37,7 @@ connected); String variables are never connectors (fmpy supports none), only par
 from __future__ import annotations
 
 import math
+import warnings
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -45,14 +62,21 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 SSD_NAME = "SystemStructure.ssd"
+#: The defaults file of drillsim's FMUs (build_fmu.py), inside an FMU.
+DEFAULTS_MEMBER = "resources/drillsim_fmu_defaults.json"
 #: The parameter set (names ``component.variable``) inside every SSP written here.
 PARAMETER_SET = "resources/parameters.ssv"
+#: Name of that set (the system's and each component's inline share of it).
+PARAMETER_SET_NAME = "parameters"
 OSP_ANNOTATION = "com.opensimulationplatform"
+OMS_ANNOTATION = "org.openmodelica"
+SSV_MIME = "application/x-ssp-parameter-set"
 FMU_MIME = "application/x-fmu-sharedlibrary"
 TYPES = ("Real", "Integer", "Boolean", "String")
 
@@ -196,7 +220,7 @@ def fmu_with_defaults(fmu: Path, defaults: Mapping[str, Any]) -> bytes:
     with zipfile.ZipFile(fmu) as src:
         md = ET.fromstring(src.read("modelDescription.xml"))
         model = md.get("modelName", "")
-        name = "resources/drillsim_fmu_defaults.json"
+        name = DEFAULTS_MEMBER
         try:
             data = json.loads(src.read(name).decode("utf-8"))
         except (KeyError, ValueError):
@@ -231,13 +255,17 @@ def write_ssp(
 
     ``resources`` (file name → path or bytes) adds files under ``resources/`` in the zip.
     Types of connectors and parameters come from the FMUs' model descriptions. With ``check``
-    (default) an unknown component or variable, a connection that is not output → input, an
-    input driven twice or a parameter on an output is a DrillsimError naming it; ``check=False``
-    writes what it is given (for tests of other masters' error handling).
+    (default) an unknown component or variable in a connection, a connection that is not
+    output → input, an input driven twice, a parameter of an unknown component or on an
+    output is a DrillsimError naming it; a parameter the component's FMU has no variable for
+    (a replacement controller without ``ti``) is skipped with a warning, as ``drillsim cosim
+    --replace`` does. ``check=False`` writes what it is given (for tests of other masters'
+    error handling).
 
-    Each connection gets ``startElement``/``endElement``; parameters are written inline as
-    ParameterBindings (libcosim, drillsim) and as ``resources/parameters.ssv`` (fmpy).
-    The file is written atomically. Returns the path.
+    Each connection gets ``startElement``/``endElement``; parameters go into the system's one
+    parameter set ``resources/parameters.ssv`` and each component's share inline (see the
+    module docstring); the system gets OMSimulator's fixed-step master annotation and the
+    default experiment the Open Simulation Platform's. Written atomically; returns the path.
     """
     from .timeseries import atomic_write
 
@@ -295,8 +323,12 @@ def write_ssp(
                                          v.type if v is not None else "Real")
 
     typed: dict[str, dict[str, tuple[str, Value]]] = {c: {} for c in fmus}
+    skipped: list[str] = []
     for qualified, value in params.items():
         comp, var = split_name(qualified, "parameter")
+        if check and comp in variables and var not in variables[comp]:
+            skipped.append(qualified)  # e.g. a replacement FMU without this parameter
+            continue
         v = lookup(comp, var, f"parameter {qualified}")
         if v is not None and check and v.causality not in ("parameter", "input") and not (
                 v.causality == "local" and v.initial in ("exact", "approx")):
@@ -315,6 +347,9 @@ def write_ssp(
             typed[comp][var] = (kind, value)
         elif not check:
             typed.setdefault(comp, {})[var] = (kind, value)
+    if skipped:  # as drillsim cosim --replace does
+        warnings.warn(f"{out}: the FMU(s) lack the parameter(s) {', '.join(skipped)}; not "
+                      "written (they keep their own defaults)", stacklevel=2)
 
     # FMU files inside the zip: resources/<file name>, one copy per distinct file; a component
     # with String parameters gets its own copy carrying them as its defaults (fmpy cannot set
@@ -354,6 +389,12 @@ def write_ssp(
     system = ET.SubElement(root, _q("ssd", "System"), {"name": sys_name})
     if description:
         system.set("description", description)
+    ssv_values = {f"{comp}.{var}": kv for comp, vals in typed.items()
+                  for var, kv in vals.items() if kv[0] != "String"}
+    if ssv_values:  # the system's one parameter set (SSP 1.0: before Elements)
+        ET.SubElement(ET.SubElement(system, _q("ssd", "ParameterBindings")),
+                      _q("ssd", "ParameterBinding"),
+                      {"source": PARAMETER_SET, "type": SSV_MIME})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     for comp in fmus:
         el = ET.SubElement(elements, _q("ssd", "Component"),
@@ -363,11 +404,12 @@ def write_ssp(
             for var, (kind, vtype) in connectors[comp].items():
                 cn = ET.SubElement(cs, _q("ssd", "Connector"), {"name": var, "kind": kind})
                 ET.SubElement(cn, _q("ssc", vtype if vtype in TYPES else "Real"))
-        if typed.get(comp):
+        inline = {var: kv for var, kv in typed.get(comp, {}).items() if kv[0] != "String"}
+        if inline:  # this component's share of the parameter set (libcosim)
             bindings = ET.SubElement(el, _q("ssd", "ParameterBindings"))
             binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
             values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
-            values.append(_parameter_set(comp, typed[comp]))
+            values.append(_parameter_set(PARAMETER_SET_NAME, inline))
     if conns:
         cs = ET.SubElement(system, _q("ssd", "Connections"))
         for c in conns:
@@ -385,9 +427,16 @@ def write_ssp(
                             _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
         alg = ET.SubElement(ann, _q("osp", "Algorithm"))
         ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(step))})
+        # OMSimulator: its fixed-step master (without it: "[NewSystem] internal error")
+        oms = ET.SubElement(ET.SubElement(system, _q("ssd", "Annotations")),
+                            _q("ssc", "Annotation"), {"type": OMS_ANNOTATION})
+        info = ET.SubElement(ET.SubElement(oms, _q("oms", "Annotations")),
+                             _q("oms", "SimulationInformation"))
+        ET.SubElement(info, _q("oms", "FixedStepMaster"),
+                      {"description": "oms-ma", "stepSize": repr(float(step)),
+                       "absoluteTolerance": "0.0001", "relativeTolerance": "0.0001"})
 
-    ssv = _parameter_set("parameters", {f"{comp}.{var}": kv for comp, vals in typed.items()
-                                        for var, kv in vals.items() if kv[0] != "String"})
+    ssv = _parameter_set(PARAMETER_SET_NAME, ssv_values)
 
     def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -445,11 +494,37 @@ def _read_parameter_set(ps: ET.Element, prefix: str, source: str,
                                 "Boolean, String only)", source)
 
 
+def _carried_strings(zf: zipfile.ZipFile, member: str) -> dict[str, str]:
+    """String parameters an FMU inside the SSP carries as defaults (:func:`fmu_with_defaults`;
+    drillsim's FMUs read them at instantiation): variable → value, for the FMU's String
+    parameters only. Empty for an FMU without a drillsim defaults file."""
+    import io
+    import json
+
+    if member not in zf.namelist():
+        return {}
+    try:
+        with zipfile.ZipFile(io.BytesIO(zf.read(member))) as fmu:
+            names = set(fmu.namelist())
+            if DEFAULTS_MEMBER not in names or "modelDescription.xml" not in names:
+                return {}
+            md = ET.fromstring(fmu.read("modelDescription.xml"))
+            data = json.loads(fmu.read(DEFAULTS_MEMBER).decode("utf-8"))
+    except (zipfile.BadZipFile, ET.ParseError, ValueError, OSError):
+        return {}
+    section = data.get(md.get("modelName", ""), {}) if isinstance(data, dict) else {}
+    strings = {sv.get("name") for sv in md.iter("ScalarVariable")
+               if sv.get("causality") == "parameter" and sv.find("String") is not None}
+    return {k: v for k, v in section.items() if k in strings and isinstance(v, str)}
+
+
 def read_ssp(path: str | Path) -> System:
     """Read an SSP file's system: components, connections, parameters (inline bindings and
-    bindings to ``.ssv`` files in the zip), default experiment (start, stop, and the step from
-    the Open Simulation Platform annotation). Raises DrillsimError for a file that is not an
-    SSP, nested systems, or a connection to or from the system's own connectors."""
+    bindings to ``.ssv`` files in the zip, system-level ones last; then the String
+    parameters the components' FMU copies carry), default experiment (start, stop, and the
+    step from the Open Simulation Platform annotation). Raises DrillsimError for a file
+    that is not an SSP, nested systems, or a connection to or from the system's own
+    connectors."""
     p = Path(path)
     src = str(p)
     try:
@@ -541,6 +616,12 @@ def read_ssp(path: str | Path) -> System:
                         step = float(fs.get("baseStepSize", ""))
             except ValueError as exc:
                 raise DrillsimError(f"{SSD_NAME}: DefaultExperiment: {exc}", src) from None
+        for cname, source in components.items():  # String parameters the FMU copies carry
+            for var, value in _carried_strings(zf, source.lstrip("./")).items():
+                key = f"{cname}.{var}"
+                if key not in parameters:
+                    parameters[key] = value
+                    types[key] = "String"
     return System(name=sys_name, components=components, connections=connections,
                   parameters=parameters, start_time=start, stop_time=stop, step=step,
                   description=system.get("description") or "", path=p,
@@ -569,9 +650,11 @@ ROTARY_CONNECTIONS = (
     *RIG_CONNECTIONS,
     ("Schedule", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
 )
-#: Tool-face loop: set point and MWD tool face → ToolFaceController → TopDrivePI.
+#: Tool-face loop: set point (and its on/off Boolean) and MWD tool face →
+#: ToolFaceController → TopDrivePI.
 TOOL_FACE_CONNECTIONS = (
     ("Schedule", "tool_face_setpoint", "ToolFaceController", "tool_face_setpoint"),
+    ("Schedule", "tool_face_active", "ToolFaceController", "tool_face_active"),
     ("DrillString", "tool_face_mwd", "ToolFaceController", "tool_face_mwd"),
     ("DrillString", "top_drive_angle", "ToolFaceController", "top_drive_angle"),
     ("ToolFaceController", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
@@ -584,6 +667,7 @@ SLIDE_END_S = 900.0
 #: and the TopDrivePI; the controller sees the centre angle, not the swinging top drive.
 ROCKING_CONNECTIONS = (
     ("Schedule", "tool_face_setpoint", "ToolFaceController", "tool_face_setpoint"),
+    ("Schedule", "tool_face_active", "ToolFaceController", "tool_face_active"),
     ("DrillString", "tool_face_mwd", "ToolFaceController", "tool_face_mwd"),
     ("TorqueRocking", "centre_angle", "ToolFaceController", "top_drive_angle"),
     ("ToolFaceController", "top_drive_speed_setpoint", "TorqueRocking",

@@ -1,0 +1,357 @@
+"""Portable SSPs and FMU ports (issue 12, deliverables 4 and 5).
+
+- No FMU output is ever NaN: the standard systems run a short time in ``drillsim cosim``
+  with every Real output of every component recorded, all finite; "no tool-face control"
+  is the Schedule's Boolean ``tool_face_active``.
+- The controller and plant FMUs declare their ModelStructure output dependencies (none:
+  every output is computed in doStep from the previous communication point's inputs).
+- The SSPs carry one system-level parameter set and OMSimulator's fixed-step master
+  annotation; OMSimulator 2.1.3 (a C++ master, ``../shared/tools/`` beside the repository)
+  runs the stock ``slide_toolface.ssp`` and ``rotary_step.ssp`` unchanged, with no
+  algebraic loop, and ends where ``drillsim cosim`` ends.
+
+The FMUs are built once per module (build_fmu.py in a subprocess); every run that loads
+pythonfmu FMUs happens in a subprocess (module cache, exit-time aborts: FMI_NOTES.md).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import site
+import subprocess
+import sys
+import sysconfig
+import tarfile
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+
+from drillsim.ssp import NS, PARAMETER_SET, PARAMETER_SET_NAME, read_ssp, standard_systems
+
+ROOT = Path(__file__).resolve().parents[1]
+TOOLS = ROOT.parent / "shared" / "tools"
+OMS_TARBALL = TOOLS / "omsimulator-2.1.3-linux64.tar.xz"
+SYSTEMS = ("rotary_step.ssp", "drill_ahead.ssp", "slide_toolface.ssp", "slide_rocking.ssp")
+#: pythonfmu 0.7.0's known exit-time abort (FMI_NOTES.md): tolerated only after a complete run
+EXIT_ABORTS = ("corrupted double-linked list", "corrupted unsorted chunks", "free(): ")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> tuple[Path, Path]:
+    """(FMU folder, SSP folder): build_fmu.py's FMUs and the standard systems."""
+    fmu_dir = tmp_path_factory.mktemp("fmu")
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(fmu_dir)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        pytest.fail(f"build_fmu.py failed:\n{proc.stderr[-3000:]}")
+    ssp_dir = tmp_path_factory.mktemp("ssp")
+    paths = standard_systems(fmu_dir, ssp_dir)
+    assert [p.name for p in paths] == list(SYSTEMS)
+    return fmu_dir, ssp_dir
+
+
+# =========================================================================== ModelStructure
+
+
+def test_every_output_declares_no_direct_feedthrough(built):
+    fmu_dir, _ = built
+    fmus = sorted(fmu_dir.glob("*.fmu"))
+    assert {"Schedule.fmu", "HoistPI.fmu", "TopDrivePI.fmu", "ToolFaceController.fmu",
+            "TorqueRocking.fmu", "DrillString.fmu"} <= {f.name for f in fmus}
+    for fmu in fmus:
+        with zipfile.ZipFile(fmu) as zf:
+            md = ET.fromstring(zf.read("modelDescription.xml"))
+        variables = md.find("ModelVariables").findall("ScalarVariable")
+        outputs = [i for i, sv in enumerate(variables, start=1)
+                   if sv.get("causality") == "output"]
+        assert outputs, fmu.name
+        structure = md.find("ModelStructure")
+        unknowns = structure.findall("Outputs/Unknown")
+        # every output once, in ModelVariables order, and nothing else
+        assert [int(u.get("index")) for u in unknowns] == outputs, fmu.name
+        for u in unknowns:
+            name = variables[int(u.get("index")) - 1].get("name")
+            # present and empty: FMI 2.0 reads a missing attribute as "every input"
+            assert u.get("dependencies") == "", (fmu.name, name)
+        # InitialUnknowns list outputs whose initial is approx/calculated: ours are exact
+        assert all(sv.get("initial") == "exact" for i, sv in enumerate(variables, start=1)
+                   if i in outputs), fmu.name
+        assert structure.find("InitialUnknowns") is None, fmu.name
+
+
+# =========================================================================== the SSP files
+
+
+def test_one_system_level_parameter_set_and_the_omsimulator_annotation(built):
+    from fmpy.ssp.ssd import read_ssd
+
+    _, ssp_dir = built
+    for name in SYSTEMS:
+        path = ssp_dir / name
+        system = read_ssp(path)
+        with zipfile.ZipFile(path) as zf:
+            ssd = ET.fromstring(zf.read("SystemStructure.ssd"))
+            ssv = ET.fromstring(zf.read(PARAMETER_SET))
+        sys_el = ssd.find("ssd:System", NS)
+        # the binding is the System's first child (SSP 1.0 order) and names the one SSV
+        first = list(sys_el)[0]
+        assert first.tag == f"{{{NS['ssd']}}}ParameterBindings", name
+        bindings = first.findall("ssd:ParameterBinding", NS)
+        assert [b.get("source") for b in bindings] == [PARAMETER_SET], name
+        assert ssv.get("name") == PARAMETER_SET_NAME
+        values = {}
+        for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS):
+            comp, _, var = p.get("name").partition(".")
+            assert comp in system.components and var, (name, p.get("name"))
+            assert p.find("ssv:String", NS) is None, (name, p.get("name"))
+            values[p.get("name")] = p[0].get("value")
+        assert "HoistPI.kp" in values and "TopDrivePI.ti" in values
+        # components: their share inline (libcosim), in sets of the same name, same values
+        for comp in sys_el.findall("ssd:Elements/ssd:Component", NS):
+            for ps in comp.findall("ssd:ParameterBindings/ssd:ParameterBinding/"
+                                   "ssd:ParameterValues/ssv:ParameterSet", NS):
+                assert ps.get("name") == PARAMETER_SET_NAME
+                for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
+                    key = f"{comp.get('name')}.{p.get('name')}"
+                    assert values[key] == p[0].get("value"), (name, key)
+                    assert p.find("ssv:String", NS) is None, (name, key)
+        # OMSimulator's fixed-step master at the SSP's step
+        master = sys_el.find("ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/"
+                             "oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster",
+                             NS)
+        assert master is not None and float(master.get("stepSize")) == system.step == 0.01
+        # String parameters ride in the FMU copies and read back as parameters
+        assert system.parameters["DrillString.case"] in ("string1_step", "operating_parameters",
+                                                         "slide_lateral")
+        assert system.parameter_types["Schedule.table"] == "String"
+        assert read_ssd(str(path), validate=True).system.name == name[:-4]
+
+
+def test_write_ssp_skips_a_parameter_the_replacement_lacks(built, tmp_path):
+    """docs/bring_your_own_controller.md §4 with a controller that has no ``ti``: written,
+    with a warning naming the skipped parameter, as ``drillsim cosim --replace`` does."""
+    from drillsim.ssp import write_ssp
+
+    fmu_dir, ssp_dir = built
+    stock = read_ssp(ssp_dir / "rotary_step.ssp")
+    fmus = {c: fmu_dir / f"{c}.fmu" for c in stock.components}
+    fmus["TopDrivePI"] = fmu_dir / "TorqueRocking.fmu"  # has neither kp, ti nor torque_limit
+    with pytest.warns(UserWarning, match=r"TopDrivePI\.kp, TopDrivePI\.ti, "
+                                         r"TopDrivePI\.torque_limit"):
+        out = write_ssp(tmp_path / "x.ssp", fmus, [], stock.parameters,
+                        stop_time=stock.stop_time, step=stock.step)
+    written = read_ssp(out).parameters
+    assert "TopDrivePI.ti" not in written and written["HoistPI.kp"] == stock.parameters[
+        "HoistPI.kp"]
+
+
+# =========================================================================== no NaN on ports
+
+_FINITE = r"""
+import sys
+import numpy as np
+from fmpy import read_model_description
+import zipfile, io, tempfile, os
+from drillsim.cosim import run_system
+from drillsim.ssp import read_ssp
+ssp_dir, out, stop = sys.argv[1], sys.argv[2], float(sys.argv[3])
+arrays = {}
+for name in sys.argv[4:]:
+    path = os.path.join(ssp_dir, name)
+    system = read_ssp(path)
+    record = []
+    with zipfile.ZipFile(path) as zf, tempfile.TemporaryDirectory() as tmp:
+        for comp, source in system.components.items():
+            fmu = os.path.join(tmp, comp + ".fmu")
+            with open(fmu, "wb") as fh:
+                fh.write(zf.read(source))
+            md = read_model_description(fmu, validate=False)
+            record += [f"{comp}.{v.name}" for v in md.modelVariables
+                       if v.causality == "output"]
+    res = run_system(path, stop_time=stop, record=record)
+    assert set(record) <= set(res), sorted(set(record) - set(res))
+    for key, value in res.items():
+        arrays[f"{name}|{key}"] = value
+np.savez(out, **arrays)
+print("FINITE-DONE", flush=True)
+"""
+
+
+def _run_script(script: str, args: list[str], cwd: Path, marker: str,
+                timeout: float = 900) -> subprocess.CompletedProcess[str]:
+    """A subprocess that must print ``marker``; pythonfmu's known exit-time abort after it
+    is tolerated (FMI_NOTES.md)."""
+    proc = subprocess.run([sys.executable, "-c", script, *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=timeout, env={**os.environ, "DRILLSIM_FMU_QUIET": "1"})
+    done = marker in proc.stdout
+    if proc.returncode != 0 and not (done and any(a in proc.stderr for a in EXIT_ABORTS)):
+        pytest.fail(f"subprocess failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+    assert done, proc.stderr[-3000:]
+    return proc
+
+
+def test_no_fmu_output_is_ever_nan(built, tmp_path):
+    """Every standard system, 3 s (the slides' tool-face set point is off then): every Real
+    output of every component and every connected input is finite."""
+    _, ssp_dir = built
+    out = tmp_path / "finite.npz"
+    _run_script(_FINITE, [str(ssp_dir), str(out), "3.0", *SYSTEMS], tmp_path, "FINITE-DONE")
+    with np.load(out) as z:
+        data = {k: z[k] for k in z.files}
+    assert {k.partition("|")[0] for k in data} == set(SYSTEMS)
+    bad = [k for k, v in data.items() if not np.all(np.isfinite(v))]
+    assert not bad, bad
+    for name in ("slide_toolface.ssp", "slide_rocking.ssp"):
+        active = data[f"{name}|Schedule.tool_face_active"]
+        assert np.all(active == 0.0)  # set point off during the first seconds
+        np.testing.assert_array_equal(data[f"{name}|ToolFaceController.tool_face_active"],
+                                      active)
+        assert np.all(data[f"{name}|ToolFaceController.top_drive_speed_setpoint"] == 0.0)
+        assert np.all(data[f"{name}|Schedule.tool_face_setpoint"] == 0.0)  # hold: none yet
+
+
+# =========================================================================== OMSimulator
+
+
+def python_embedding_env() -> dict[str, str]:
+    """What a non-Python master needs to host the pythonfmu FMUs (docs/fmu_hosts.md): this
+    interpreter's libpython preloaded (pythonfmu's binary does not link it), PYTHONHOME at
+    its base installation (the standard library), PYTHONPATH at the venv's site-packages
+    (numpy, scipy, numba, pythonfmu)."""
+    libdir = sysconfig.get_config_var("LIBDIR")
+    ldlibrary = sysconfig.get_config_var("LDLIBRARY")
+    libpython = Path(libdir) / ldlibrary
+    if not libpython.is_file() or not ldlibrary.endswith(".so"):
+        pytest.skip(f"no shared libpython at {libpython} (a static Python cannot be embedded)")
+    return {"LD_PRELOAD": str(libpython), "PYTHONHOME": sys.base_prefix,
+            "PYTHONPATH": os.pathsep.join(site.getsitepackages()),
+            "DRILLSIM_FMU_QUIET": "1"}
+
+
+@pytest.fixture(scope="session")
+def omsimulator(request) -> Path:
+    """The OMSimulator binary, extracted once into pytest's cache folder."""
+    if not OMS_TARBALL.is_file():
+        pytest.skip(f"OMSimulator 2.1.3 not found ({OMS_TARBALL.relative_to(ROOT.parent)} "
+                    "beside the repository)")
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the prebuilt OMSimulator is linux64")
+    cache = Path(request.config.cache.mkdir("omsimulator-2.1.3"))
+    binary = cache / "omsimulator-2.1.3" / "bin" / "OMSimulator"
+    if not binary.is_file():
+        with tarfile.open(OMS_TARBALL) as tar:
+            tar.extractall(cache, filter="data")
+    assert binary.is_file()
+    return binary
+
+
+_LUA = """
+model = oms_importFile("{ssp}")
+oms_setResultFile(model, "{csv}")
+oms_setLoggingInterval(model, {interval})
+oms_instantiate(model)
+oms_initialize(model)
+oms_simulate(model)
+oms_terminate(model)
+oms_delete(model)
+"""
+
+
+def run_omsimulator(binary: Path, ssp: Path, work: Path, interval: float = 0.1
+                    ) -> tuple[dict[str, np.ndarray], str]:
+    """Run ``ssp`` unchanged in OMSimulator through its Lua API, which takes the SSP's
+    default experiment (its command line stops at 1 s unless given --stopTime); returns the
+    result (``"time"`` and ``"Comp.var"``, the last row of each time) and the log."""
+    csv_path = work / f"{ssp.stem}_oms.csv"
+    script = work / f"{ssp.stem}.lua"
+    script.write_text(_LUA.format(ssp=ssp, csv=csv_path, interval=interval), encoding="utf-8")
+    proc = subprocess.run([str(binary), str(script)], cwd=work, capture_output=True, text=True,
+                          timeout=3600, env={**os.environ, **python_embedding_env()})
+    log = proc.stdout + proc.stderr
+    with csv_path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    model = read_ssp(ssp).name
+    prefix = f"{model}.{model}."
+    header = [h.strip().removeprefix(prefix) for h in rows[0]]
+    data = np.array([[float(x) for x in r] for r in rows[1:] if r])
+    last = np.r_[np.diff(data[:, 0]) > 0, True]  # OMSimulator writes some times twice
+    result = {h: data[last, i] for i, h in enumerate(header)}
+    system = read_ssp(ssp)
+    complete = result["time"][-1] == pytest.approx(system.stop_time)
+    if proc.returncode != 0 and not (complete and any(a in log for a in EXIT_ABORTS)):
+        pytest.fail(f"OMSimulator failed ({proc.returncode}):\n{log[-3000:]}")
+    assert complete, (result["time"][-1], log[-3000:])
+    return result, log
+
+
+_DRILLSIM = r"""
+import sys
+import numpy as np
+from drillsim.cosim import run_system
+ssp, out = sys.argv[1], sys.argv[2]
+rec = ["DrillString.tool_face", "DrillString.wob", "DrillString.top_drive_speed"]
+res = {f"{m}|{k}": v for m in ("gauss-seidel", "jacobi")
+       for k, v in run_system(ssp, method=m, record=rec).items()}
+np.savez(out, **res)
+print("DRILLSIM-DONE", flush=True)
+"""
+
+
+@pytest.fixture(scope="module")
+def oms_and_drillsim(built, omsimulator, tmp_path_factory) -> dict[str, dict]:
+    """slide_toolface.ssp and rotary_step.ssp in OMSimulator and in drillsim cosim."""
+    _, ssp_dir = built
+    work = tmp_path_factory.mktemp("oms")
+    out: dict[str, dict] = {}
+    for name in ("slide_toolface.ssp", "rotary_step.ssp"):
+        oms, log = run_omsimulator(omsimulator, ssp_dir / name, work)
+        npz = work / f"{name}.npz"
+        _run_script(_DRILLSIM, [str(ssp_dir / name), str(npz)], work, "DRILLSIM-DONE")
+        with np.load(npz) as z:
+            ours: dict[str, dict[str, np.ndarray]] = {}
+            for key in z.files:
+                method, _, var = key.partition("|")
+                ours.setdefault(method, {})[var] = z[key]
+        out[name] = {"oms": oms, "log": log, **ours}
+    return out
+
+
+def test_omsimulator_runs_the_stock_systems_without_algebraic_loops(oms_and_drillsim):
+    for name, res in oms_and_drillsim.items():
+        log = res["log"]
+        assert "Alg. loop" not in log, (name, log[-2000:])
+        assert not [line for line in log.splitlines()
+                    if line.startswith(("error:", "warning:"))], (name, log[-2000:])
+        bad = [k for k, v in res["oms"].items() if not np.all(np.isfinite(v))]
+        assert not bad, (name, bad)
+
+
+def test_omsimulator_ends_where_drillsim_cosim_ends(oms_and_drillsim):
+    """OMSimulator's fixed-step master against ``drillsim cosim``: the tool face at the end of
+    the slide and the WOB, and the rotary step's top-drive speed (printed for the record)."""
+    from drillsim.units import LBF, RPM
+
+    slide = oms_and_drillsim["slide_toolface.ssp"]
+    oms = slide["oms"]
+    for method in ("gauss-seidel", "jacobi"):
+        ours = slide[method]
+        tf_oms, tf_ours = oms["DrillString.tool_face"][-1], ours["DrillString.tool_face"][-1]
+        wob_oms, wob_ours = oms["DrillString.wob"][-1], ours["DrillString.wob"][-1]
+        print(f"slide_toolface end, OMSimulator vs drillsim cosim ({method}): tool face "
+              f"{tf_oms:.2f} / {tf_ours:.2f} deg, WOB {wob_oms / LBF:.1f} / "
+              f"{wob_ours / LBF:.1f} lbf")
+        # the held tool face: 90 deg within the controller's deadband in both
+        assert abs((tf_oms - tf_ours + 180.0) % 360.0 - 180.0) < 2.0, method
+        assert wob_oms == pytest.approx(wob_ours, rel=0.02), method
+    rotary = oms_and_drillsim["rotary_step.ssp"]
+    rpm_oms = rotary["oms"]["DrillString.top_drive_speed"][-1] / RPM
+    for method in ("gauss-seidel", "jacobi"):
+        rpm_ours = rotary[method]["DrillString.top_drive_speed"][-1] / RPM
+        print(f"rotary_step end, OMSimulator vs drillsim cosim ({method}): top drive "
+              f"{rpm_oms:.3f} / {rpm_ours:.3f} rpm")
+        assert rpm_oms == pytest.approx(rpm_ours, abs=0.05)
+    assert rpm_oms == pytest.approx(60.0, abs=1.5)
