@@ -1002,6 +1002,13 @@ DS_API void ds_sim_refresh_geometry(ds_sim *sim)
 }
 
 /* ------------------------------------------------------------------ state blob */
+/* Layout (little-endian): "DSSTATE\0"; uint32 format version; uint32 0; uint64 the model's
+ * fingerprint; uint64 node count n; uint64 payload size; payload = float64 ua, va, aa, ut, vt,
+ * at, fda, fdt, u_geometry (n each), the kernel scalars sc (15), then dt, mu_cased, mu_open,
+ * tool-face offset, refine flag, max_iterations, nc_run, nc_check, chatter_runs, refine_left,
+ * refine_level, refined_steps, cure_level (13, whole numbers as float64), then the n stick
+ * bytes zero-padded to a multiple of 8; uint64 FNV-1a 64 of every byte before it. The
+ * geometry is not stored: it is recomputed at md_ref + u_geometry on restore. */
 
 static size_t payload_size(size_t n)
 {
