@@ -63,7 +63,7 @@ static const char *const PHASE_NAMES[PH_COUNT] = {
 #define MAX_FIXED 16
 #define MSG_LEN 1024
 #define FAIL_LEN 512
-#define ERR_LEN 512
+#define ERR_LEN 400
 
 typedef struct {
     fmi2CallbackFunctions cb;
