@@ -406,6 +406,41 @@ def test_tunable_parameters_change_the_run_as_the_engine_does(plant, tmp_path):
     slave.freeInstance()
 
 
+def test_lumped_plant_in_fmpy_gives_the_lumped_simulators_outputs(tmp_path):
+    """LumpedDrillString.fmu: same ports as DrillString, lumped parameters fixed (one set
+    before initialization here), the outputs of drillsim.lumped.LumpedSimulation."""
+    from fmpy import read_model_description, simulate_fmu
+    from fmpy.validation import validate_fmu
+
+    from drillsim.lumped import LumpedSimulation
+
+    fmu = native_fmu.export_fmu(CASE, tmp_path / "LumpedDrillString.fmu",
+                                model="LumpedDrillString", platforms=["linux64"])
+    assert validate_fmu(str(fmu)) == []
+    md = read_model_description(str(fmu))
+    vs = {v.name: v for v in md.modelVariables}
+    assert [n for n, _, _ in common.PLANT_INPUTS] == [v.name for v in md.modelVariables
+                                                      if v.causality == "input"]
+    assert [v.name for v in md.modelVariables if v.causality == "output"] == [
+        *OUTPUTS, "on_bottom"]
+    assert vs["bha_damping"].variability == "fixed"
+    assert vs["internal_step"].variability == "tunable" and "friction_cased" not in vs
+    damping = 2.0 * float(vs["bha_damping"].start)
+    n = round(T_END / H)
+    sim = LumpedSimulation(load_case(CASE), {"bha_damping": damping})
+    static = sim.static_hook_load_n
+    res = simulate_fmu(str(fmu), start_time=0.0, stop_time=T_END, step_size=H,
+                       output_interval=H, input=_fmpy_input(static),
+                       start_values={"bha_damping": damping}, output=[*OUTPUTS, "on_bottom"])
+    ref = [sim.outputs()] + [sim.step(*inputs_at(k * H, static), H) for k in range(n)]
+    for name in OUTPUTS:
+        if name in ("tool_face_mwd", "static_hook_load"):
+            continue
+        assert close(res[name], np.array([r[name] for r in ref])) <= RTOL, name
+    assert np.all(res["static_hook_load"] == static)
+    assert res["top_drive_speed"][-1] > 0.5
+
+
 # --------------------------------------------------------------------------- C host
 
 
