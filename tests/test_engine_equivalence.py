@@ -126,3 +126,33 @@ def test_mwd_telemetry_matches_oracle() -> None:
                 assert [c_mwd.step(t + j, face) for j in range(5)] == ref
                 t += 4.0
                 py_mwd.step(t, face)
+
+
+def test_state_json_round_trip_and_bad_blobs() -> None:
+    """get_state is JSON; a restored state continues bit for bit (in another Simulation of
+    the same model too); a corrupt blob, or one of another model, is refused with the state
+    unchanged."""
+    import base64
+    import json
+
+    from drillsim.errors import DrillsimError
+
+    model = model_from("well_lateral")
+    sim = Simulation(model)
+    hook = sim.static_hook_load_n
+    sim.step(hook - 2e4, 8000.0, 0.03, 0.3)
+    saved = json.loads(json.dumps(sim.get_state()))
+    ref = sim.step(hook - 2e4, 8000.0, 0.03, 0.2)
+    other = Simulation(model)
+    other.set_state(saved)
+    assert other.step(hook - 2e4, 8000.0, 0.03, 0.2) == ref
+    before = other.get_state()
+    raw = bytearray(base64.b64decode(saved["engine"]))
+    raw[len(raw) // 2] ^= 0x10
+    with pytest.raises(DrillsimError, match="state"):
+        other.set_state(dict(saved, engine=base64.b64encode(bytes(raw)).decode()))
+    assert other.get_state() == before
+    foreign = Simulation(model_from("well_build")).get_state()
+    with pytest.raises(DrillsimError):
+        other.set_state(dict(foreign, n=other.n))
+    assert other.get_state() == before

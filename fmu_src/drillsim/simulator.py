@@ -257,14 +257,7 @@ class Simulation:
         if state.get("n") != self.n:
             raise DrillsimError(f"state is for {state.get('n')} nodes, this model has {self.n}",
                                 where="state")
-        blob = state.get("engine")
-        if blob is not None:
-            try:
-                raw = base64.b64decode(blob, validate=True)
-            except (ValueError, TypeError):
-                raise DrillsimError("engine state is not base64", where="state") from None
-            self._engine.set_state(raw)
-        edited = False
+        arrays = {}  # checked before anything changes
         for name in (*STATE_ARRAYS, "stick"):
             if name not in state:
                 continue
@@ -276,6 +269,16 @@ class Simulation:
             if value.shape != view.shape:
                 raise DrillsimError(f"{value.size} values, expected {view.size}",
                                     where=f"state.{name}")
+            arrays[name] = (view, value)
+        blob = state.get("engine")
+        if blob is not None:
+            try:
+                raw = base64.b64decode(blob, validate=True)
+            except (ValueError, TypeError):
+                raise DrillsimError("engine state is not base64", where="state") from None
+            self._engine.set_state(raw)  # validates everything first: unchanged on error
+        edited = False
+        for view, value in arrays.values():
             if not np.array_equal(value, view):
                 view[:] = value
                 edited = True
