@@ -1,15 +1,23 @@
-"""Build the drillsim FMUs (FMI 2.0 co-simulation, pythonfmu): the plants DrillString and
-LumpedDrillString (the SCADA 4-DOF baseline), and the blocks HoistPI, TopDrivePI,
+"""Build the drillsim FMUs (FMI 2.0 co-simulation): the native plants DrillString and
+LumpedDrillString (the SCADA 4-DOF baseline) and the pythonfmu blocks HoistPI, TopDrivePI,
 ToolFaceController, TorqueRocking and Schedule.
 
     python build_fmu.py [--out build/fmu] [--case appalachia]
+                        [--platforms linux64,win64,darwin64] [--python-plants]
 
-Every FMU bundles the same copy of the ``drillsim`` package and of ``drillsim_fmu_common``
-(so it runs where drillsim is not installed, and several of them share one process), plus
-``drillsim_fmu_defaults.json``: the default parameters, i.e. the case every FMU starts
-from and the PI gains tuned for it (``drillsim.tuning.tune_rig``). ``--case`` picks that case.
-The model descriptions carry SI units with oilfield display units; each built FMU is checked
-with ``fmpy.validate_fmu`` and the build fails if it reports a problem.
+The plants are native (``drillsim.native_fmu``): the C engine with a C wrapper, the case
+baked at export into ``resources/model.dsmodel``, binaries for every platform of
+``--platforms``; no Python in the process that runs them. ``--case`` is that case (the
+standard SSP systems export the plant again for their own cases, ``drillsim.ssp``).
+``--python-plants`` builds the former pythonfmu plants instead (the ``case`` String
+parameter), for comparison.
+
+Every pythonfmu block bundles the same copy of the ``drillsim`` package and of
+``drillsim_fmu_common`` (so it runs where drillsim is not installed, and several of them share
+one process), plus ``drillsim_fmu_defaults.json``: the default parameters, i.e. the PI gains
+tuned for the case (``drillsim.tuning.tune_rig``). The model descriptions carry SI units with
+oilfield display units; each built FMU is checked with ``fmpy.validate_fmu`` and the build
+fails if it reports a problem.
 """
 
 from __future__ import annotations
@@ -33,14 +41,19 @@ DEFAULTS_FILE = "drillsim_fmu_defaults.json"
 DEFAULT_CASE = "appalachia"
 DEFAULT_OUT = Path("build") / "fmu"
 
-#: FMU name (= slave class = model identifier) -> slave module (unique module names).
+#: FMU name (= slave class = model identifier) -> slave module (unique module names): the
+#: pythonfmu blocks, which controller designers swap.
 SLAVES: dict[str, Path] = {
-    "DrillString": FMU_SRC / "drillstring_fmu.py",
     "HoistPI": CONTROLLERS / "drillsim_hoist_pi_fmu.py",
     "TopDrivePI": CONTROLLERS / "drillsim_top_drive_pi_fmu.py",
     "ToolFaceController": CONTROLLERS / "drillsim_tool_face_fmu.py",
     "Schedule": CONTROLLERS / "drillsim_schedule_fmu.py",
     "TorqueRocking": CONTROLLERS / "drillsim_torque_rocking_fmu.py",
+}
+#: The plants: native by default (drillsim.native_fmu), pythonfmu with --python-plants.
+NATIVE_PLANTS = ("DrillString", "LumpedDrillString")
+PYTHON_PLANTS: dict[str, Path] = {
+    "DrillString": FMU_SRC / "drillstring_fmu.py",
     "LumpedDrillString": FMU_SRC / "drillsim_lumped_fmu.py",
 }
 FMI_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
@@ -142,7 +155,7 @@ def build_one(name: str, out_dir: Path, project_files: list[Path]) -> Path:
     from fmpy.validation import validate_fmu
     from pythonfmu.builder import FmuBuilder
 
-    script = SLAVES[name]
+    script = {**SLAVES, **PYTHON_PLANTS}[name]
     try:
         built = Path(FmuBuilder.build_FMU(script, dest=out_dir, project_files=project_files,
                                           **FMI_OPTIONS))
@@ -157,20 +170,52 @@ def build_one(name: str, out_dir: Path, project_files: list[Path]) -> Path:
     return built
 
 
-def build_all(out_dir: str | Path = DEFAULT_OUT, case: str | None = None) -> list[Path]:
-    """Build every FMU of ``SLAVES`` into ``out_dir``; returns their paths. ``case``: the
-    default case (bundled name or path) the parameters default to."""
+def build_native(name: str, out_dir: Path, case: str,
+                 platforms: tuple[str, ...] | None = None) -> Path:
+    """The native plant ``name`` for ``case`` (bundled name or path) into ``out_dir``."""
+    from fmpy.validation import validate_fmu
+
+    from drillsim.errors import DrillsimError
+    from drillsim.native_fmu import DEFAULT_PLATFORMS, export_fmu
+
+    try:
+        built = export_fmu(case, out_dir / f"{name}.fmu", model=name,
+                           platforms=platforms or DEFAULT_PLATFORMS)
+    except DrillsimError as exc:
+        raise BuildError(f"{name}: native build failed: {exc}") from exc
+    problems = validate_fmu(str(built))
+    if problems:
+        raise BuildError(f"{name}: fmpy validate: " + "; ".join(problems))
+    return built
+
+
+def build_all(out_dir: str | Path = DEFAULT_OUT, case: str | None = None,
+              platforms: tuple[str, ...] | None = None,
+              python_plants: bool = False) -> list[Path]:
+    """Build the pythonfmu blocks of ``SLAVES`` and the plants into ``out_dir``; returns
+    their paths. ``case``: the default case (bundled name or path): the plants' baked case
+    and the one the blocks' parameters are tuned for. ``platforms``: of the native plants
+    (default all of drillsim.native_fmu.PLATFORMS); ``python_plants``: pythonfmu plants."""
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     for path in (str(CONTROLLERS), str(FMU_SRC)):  # slave modules import these at build time
         if path not in sys.path:
             sys.path.insert(0, path)
-    defaults = default_parameters(case or DEFAULT_CASE)
+    case_name = case or DEFAULT_CASE
+    defaults = default_parameters(case_name)
     built = []
     with tempfile.TemporaryDirectory(prefix="drillsim_fmu_") as tmp:
         project_files = _stage(Path(tmp), defaults)
+        if python_plants:
+            built.append(build_one("DrillString", out, project_files))
+        else:
+            built.append(build_native("DrillString", out, case_name, platforms))
         for name in SLAVES:
             built.append(build_one(name, out, project_files))
+        if python_plants:
+            built.append(build_one("LumpedDrillString", out, project_files))
+        else:
+            built.append(build_native("LumpedDrillString", out, case_name, platforms))
     return built
 
 
@@ -179,9 +224,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default build/fmu)")
     ap.add_argument("--case", default=DEFAULT_CASE,
                     help=f"default case of the FMUs (default {DEFAULT_CASE})")
+    ap.add_argument("--platforms", default=None,
+                    help="native plants: comma-separated FMI platforms (default "
+                    "linux64,win64,darwin64)")
+    ap.add_argument("--python-plants", action="store_true",
+                    help="build the pythonfmu plants instead of the native ones")
     args = ap.parse_args(argv)
     try:
-        for path in build_all(args.out, args.case):
+        from drillsim.native_fmu import parse_platforms
+
+        platforms = parse_platforms(args.platforms) if args.platforms else None
+        for path in build_all(args.out, args.case, platforms, args.python_plants):
             print(f"built {path}")
     except (BuildError, ValueError) as exc:
         print(f"build_fmu: error: {exc}", file=sys.stderr)
