@@ -818,8 +818,35 @@ static void test_relations(void)
     ds_model_free(m);
 }
 
+/* the smallest model: two nodes, one element, on bottom */
+static void test_two_nodes(void)
+{
+    spec sp = default_spec();
+    sp.n = 2;
+    sp.inc_deg = 10.0;
+    sp.hole_below_bit = 0.0;
+    char err[512];
+    ds_model *m = load_spec(&sp, err, sizeof err);
+    CHECK(m != NULL, "two-node model: %s", err);
+    if (m == NULL)
+        return;
+    ds_sim *s = ds_sim_new(m, 0.0, err, sizeof err);
+    ds_outputs o;
+    ds_sim_outputs(s, &o);
+    CHECK(o.on_bottom, "two-node string not on bottom (bit %.17g hole %.17g)", o.bit_depth_m, o.hole_depth_m);
+    for (int k = 0; k < 100; k++)
+        CHECK(ds_sim_step(s, o.static_hook_load_n - 5000.0, 2000.0, 0.0, 0.01, err,
+                          sizeof err) == DS_OK,
+              "two-node step: %s", err);
+    ds_sim_outputs(s, &o);
+    CHECK(o.wob_n > 0.0 && isfinite(o.bit_speed_rad_s), "two-node WOB %g", o.wob_n);
+    ds_sim_free(s);
+    ds_model_free(m);
+}
+
 int main(void)
 {
+    test_two_nodes();
     test_model_errors();
     test_hanging_string();
     test_stuck_stays_stuck();
