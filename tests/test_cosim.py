@@ -446,7 +446,8 @@ def test_standard_systems_content(real_systems):
     tn = tune_rig(model, Simulation(model).static_hook_load_n)
     assert rotary.parameters["TopDrivePI.kp"] == tn.top_drive_kp
     assert rotary.parameters["HoistPI.hook_load_bias"] == tn.hook_load_bias_n
-    assert rotary.parameters["DrillString.case"] == "string1_step"
+    # the pythonfmu plant takes the case as a String parameter; a native one has it baked in
+    assert rotary.parameters.get("DrillString.case", "string1_step") == "string1_step"
     assert rotary.stop_time == 40.0 and rotary.step == 0.01
     slide = read_ssp(real_systems / "slide_toolface.ssp")
     assert "ToolFaceController" in slide.components

@@ -89,7 +89,11 @@ def test_every_output_declares_no_direct_feedthrough(built):
 def test_one_system_level_parameter_set_and_the_omsimulator_annotation(built):
     from fmpy.ssp.ssd import read_ssd
 
-    _, ssp_dir = built
+    fmu_dir, ssp_dir = built
+    with zipfile.ZipFile(fmu_dir / "DrillString.fmu") as zf:
+        native = b'name="case"' not in zf.read("modelDescription.xml")
+    name_case = {"rotary_step.ssp": "string1_step", "drill_ahead.ssp": "operating_parameters",
+                 "slide_toolface.ssp": "slide_lateral", "slide_rocking.ssp": "slide_lateral"}
     for name in SYSTEMS:
         path = ssp_dir / name
         system = read_ssp(path)
@@ -124,9 +128,13 @@ def test_one_system_level_parameter_set_and_the_omsimulator_annotation(built):
                              "oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster",
                              NS)
         assert master is not None and float(master.get("stepSize")) == system.step == 0.01
-        # String parameters ride in the FMU copies and read back as parameters
-        assert system.parameters["DrillString.case"] in ("string1_step", "operating_parameters",
-                                                         "slide_lateral")
+        # String parameters ride in the FMU copies and read back as parameters (a native
+        # plant has the case baked in instead: no ``case`` parameter)
+        if native:
+            assert "DrillString.case" not in system.parameters
+        else:
+            assert system.parameters["DrillString.case"] == name_case[name]
+        assert system.parameters["Schedule.table"] == name_case[name]
         assert system.parameter_types["Schedule.table"] == "String"
         assert read_ssd(str(path), validate=True).system.name == name[:-4]
 

@@ -42,6 +42,7 @@ import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from tempfile import TemporaryDirectory
 from typing import Any, NamedTuple
 from xml.etree import ElementTree as ET
 
@@ -742,15 +743,13 @@ def standard_systems(fmu_dir: str | Path, out_dir: str | Path, step: float = 0.0
     one to run (every master finds it), else a file in the SSP (``drillsim cosim`` hands
     the FMU the extracted path; other masters need the working directory at the extracted
     SSP, as :func:`drillsim.cosim.run_fmpy` arranges). Gains: :func:`rig_parameters`;
-    tool-face dead time and time constant: :func:`tool_face_timing`.
+    tool-face dead time and time constant: :func:`tool_face_timing`. A native
+    ``DrillString.fmu`` (case baked at export) is exported again for each system's case.
 
     - ``slide_rocking.ssp``: ``slide_toolface`` with the TorqueRocking block between the
       ToolFaceController and the TopDrivePI (``SLIDE_ROCKING_TURNS`` each way at the
       case's ``[rocking]`` speed; the controller reads ``TorqueRocking.centre_angle``).
     """
-    from .case import load_case
-    from .units import RPM
-
     fmus = Path(fmu_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -758,24 +757,69 @@ def standard_systems(fmu_dir: str | Path, out_dir: str | Path, step: float = 0.0
     if missing:
         raise DrillsimError(f"missing FMU(s) {', '.join(missing)} (build them with "
                             "python build_fmu.py or drillsim build-fmu)", str(fmus))
-    rig = {n: fmus / FMU_FILES[n] for n in ("Schedule", "HoistPI", "TopDrivePI",
-                                            "DrillString")}
+    with TemporaryDirectory(prefix="drillsim_plants_") as tmp:
+        plants = _Plants(fmus / FMU_FILES["DrillString"], Path(tmp))
+        return _write_standard_systems(fmus, out, step, plants)
+
+
+class _Plants:
+    """The DrillString FMU for a case: the build's pythonfmu plant takes the case as its
+    String parameter ``case``; a native plant (no ``case`` parameter, the case is baked at
+    export) is exported once per case (:func:`drillsim.native_fmu.export_fmu`, for the
+    platforms the given plant carries)."""
+
+    def __init__(self, fmu: Path, tmp: Path) -> None:
+        self.fmu, self.tmp = fmu, tmp
+        self.native = "case" not in _model_variables(fmu)
+        self._exported: dict[str, Path] = {}
+
+    def fmu_for(self, case_name: str) -> Path:
+        if not self.native:
+            return self.fmu
+        if case_name not in self._exported:
+            from .native_fmu import PLATFORMS, export_fmu
+
+            with zipfile.ZipFile(self.fmu) as zf:
+                platforms = sorted({n.split("/")[1] for n in zf.namelist()
+                                    if n.startswith("binaries/") and n.count("/") >= 2}
+                                   & set(PLATFORMS))
+            self._exported[case_name] = export_fmu(
+                case_name, self.tmp / f"DrillString_{case_name}.fmu",
+                platforms=platforms or ["linux64"])
+        return self._exported[case_name]
+
+    def parameters(self, case_name: str) -> dict[str, Value]:
+        """:func:`rig_parameters` without ``DrillString.case`` for a native plant."""
+        params = rig_parameters(case_name)
+        if self.native:
+            params.pop("DrillString.case")
+        return params
+
+
+def _write_standard_systems(fmus: Path, out: Path, step: float, plants: _Plants
+                            ) -> list[Path]:
+    from .case import load_case
+    from .units import RPM
+
+    blocks = {n: fmus / FMU_FILES[n] for n in ("Schedule", "HoistPI", "TopDrivePI")}
     written = []
     for name, case_name, what in (
             ("rotary_step", "string1_step", "top drive 0 -> 60 rpm off bottom, string #1"),
             ("drill_ahead", "operating_parameters",
              "thesis operating-parameter schedule (Table 4.5), string #1")):
         end = load_case(case_name).value("solver", "end_time_s")
-        params = {**rig_parameters(case_name), "Schedule.table": case_name}
+        params = {**plants.parameters(case_name), "Schedule.table": case_name}
+        rig = {**blocks, "DrillString": plants.fmu_for(case_name)}
         written.append(write_ssp(out / f"{name}.ssp", rig, ROTARY_CONNECTIONS, params,
                                  stop_time=end, step=step, name=name,
                                  description=f"{what}; case {case_name}"))
 
     case_name = SLIDE_CASE
     case = load_case(case_name)
+    rig = {**blocks, "DrillString": plants.fmu_for(case_name)}
     dead_time, time_constant = tool_face_timing(case_name)
     params = {
-        **rig_parameters(case_name),
+        **plants.parameters(case_name),
         "Schedule.table": case_name,
         "ToolFaceController.dead_time": dead_time,
         "ToolFaceController.time_constant": time_constant,
