@@ -421,6 +421,11 @@ def calibrate(case: Case, obs: Observations, block_weight_n: float,
     r_final = _all_residuals(prob, np.array([p.value for p in params if p.fitted]), obs,
                              string_scale, torque_scale)
     block = next(p.value for p in params if p.kind == "block_weight")
+    drag = next((p for p in params if p.kind == "fluid_drag" and p.fitted), None)
+    if drag is not None:
+        notes.append(f"fluid drag {drag.value / (LBF / FT):,.0f} lbf/(ft/s) is part of this fit "
+                     "only: the case (and the dynamic model) has no trip-speed drag, so the "
+                     "calibrated case's pick-up/slack-off loads lack it")
     return CalibrationResult(params, obs, hook, torque, r_final, used, string_scale,
                              torque_scale, block, correlations, notes, case)
 

@@ -99,8 +99,10 @@ def _slips_threshold(hook: np.ndarray, block: float, rules: StateRules) -> float
     return block + max(rules.slips_margin_n, rules.slips_fraction * string)
 
 
-def detect_states(series: RigSeries, rules: StateRules | None = None) -> StateResult:
-    """Apply the state rules to a time-indexed rig series."""
+def detect_states(series: RigSeries, rules: StateRules | None = None,
+                  speed_m_s: np.ndarray | None = None) -> StateResult:
+    """Apply the state rules to a time-indexed rig series (``speed_m_s``: the block speed
+    [m/s, up positive] when known otherwise than from the block position)."""
     rules = rules or StateRules()
     n = len(series)
     hook = series.values.get("hook_load")
@@ -114,7 +116,7 @@ def detect_states(series: RigSeries, rules: StateRules | None = None) -> StateRe
     flow = series.values.get("flow", nan)
     bit = series.values.get("bit_depth", nan)
     hole = series.values.get("hole_depth", nan)
-    speed = block_speed(series)
+    speed = block_speed(series) if speed_m_s is None else np.asarray(speed_m_s, dtype=float)
 
     # block weight: iterate the slips rule from a low-percentile start
     if rules.block_weight_n is not None:

@@ -121,12 +121,14 @@ def write_well_case(well: WitsmlWell, folder: Path, name: str, tubular: str | No
     folder.mkdir(parents=True, exist_ok=True)
     survey = folder / f"{name}_survey.csv"
     string = folder / f"{name}_string.csv"
-    lines = [f"# {well.name}: trajectory {traj.name} ({traj.source})", "md_ft,inc_deg,azi_deg"]
+    lines = [f"# {well.name}: trajectory {traj.name} ({_short(traj.source)})",
+             "md_ft,inc_deg,azi_deg"]
     lines += [f"{m / FT:.4f},{i / DEG:.6f},{a / DEG:.6f}"
               for m, i, a in zip(traj.md_m, traj.inc_rad, traj.azi_rad, strict=True)]
     survey.write_text("\n".join(lines) + "\n", encoding="utf-8")
     cols = ["component", "length_ft", "od_in", "id_in", "contact_in", "weight_lb_per_ft"]
-    lines = [f"# {well.name}: tubular {tub.uid} {tub.name} ({tub.source}), top to bottom",
+    lines = [f"# {well.name}: tubular {tub.uid} {tub.name} ({_short(tub.source)}), top to "
+             "bottom",
              ",".join(cols)]
     for r in rows:
         lines.append(",".join(_cell(r[c]) for c in cols))
@@ -149,6 +151,12 @@ def write_well_case(well: WitsmlWell, folder: Path, name: str, tubular: str | No
     path = folder / f"{name}.toml"
     write_case(path, raw, header=f"drillsim case imported from WITSML ({well.name})")
     return path, notes
+
+
+def _short(path: str) -> str:
+    """The last two parts of a source path (object folder and file), not the whole path."""
+    p = Path(path)
+    return f"{p.parent.name}/{p.name}" if p.parent.name else p.name
 
 
 def _cell(x: object) -> str:

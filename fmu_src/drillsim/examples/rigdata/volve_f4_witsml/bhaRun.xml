@@ -1,0 +1,2 @@
+<?xml version='1.0' encoding='UTF-8'?>
+<bhaRuns xmlns="http://www.witsml.org/schemas/1series" xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" version="1.4.1.1"><bhaRun uidWell="5e023a7f-1b34-4948-81ca-286bba72793b" uidWellbore="dbffce7a-74d8-4443-8b7e-b937e5fede95" uid="16VIRG33"><nameWell>NO 15/9-F-4</nameWell><nameWellbore>NO 15/9-F-4</nameWellbore><name>15/9-F-4-3</name><tubular uidRef="16VIRG33">15/9-F-4_16VIRG33</tubular><dTimStart>2016-10-05T00:15:00.000Z</dTimStart><numStringRun>3</numStringRun></bhaRun></bhaRuns>
