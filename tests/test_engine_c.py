@@ -109,6 +109,7 @@ def test_engine_cross_compiles(tmp_path: Path, target: str) -> None:
     if zig is None:
         pytest.skip("the ziglang package is not installed")
     out = tmp_path / ("drillsim_engine.dll" if "windows" in target else "libengine.so")
-    res = subprocess.run([*zig, "-target", target, *FLAGS, "-fPIC", "-shared", *_sources(), "-lm", "-o",
-                          str(out)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    cmd = [*zig, "-target", target, *FLAGS, "-fPIC", "-shared", *_sources(), "-lm", "-o",
+           str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert res.returncode == 0, f"{target}:\n{res.stderr}"
