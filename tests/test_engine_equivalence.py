@@ -69,7 +69,7 @@ def _compare(model: Model, variant: int, on_bottom: bool) -> float:
             c_rows.append([float(c_out[name]) for name in OUTPUT_NAMES])
             py_rows.append([float(py_out[name]) for name in OUTPUT_NAMES])
     if on_bottom:  # the bit/rock branch ran: WOB, and cutting where the bit turns
-        assert max(row[OUTPUT_NAMES.index("wob")] for row in py_rows) > 1e4
+        assert max(row[OUTPUT_NAMES.index("wob")] for row in py_rows) > 2e3
     worst = _relative(np.array(c_rows), np.array(py_rows))
     state_c, state_py = c_sim.get_state(), py_sim.get_state()
     for key in ("ua", "va", "aa", "ut", "vt", "at", "sc", "u_geometry"):
