@@ -240,8 +240,6 @@ class EngineSim:
         self._warn = C.create_string_buffer(4096)
         self._out = Outputs()
         self._diag = Diagnostics()
-        self._arrays: dict[int, np.ndarray] = {}
-        self._stick: np.ndarray | None = None
 
     def __del__(self) -> None:
         handle = getattr(self, "handle", None)
@@ -317,24 +315,25 @@ class EngineSim:
                                            int(max_iterations), err, _ERR_LEN), err, "solver")
 
     def array(self, array_id: int) -> np.ndarray:
-        """A numpy view of one of the engine's arrays (writable)."""
-        view = self._arrays.get(array_id)
-        if view is None:
-            n = C.c_size_t()
-            ptr = self._lib.ds_sim_array(self.handle, int(array_id), C.byref(n))
-            if not ptr:
-                raise DrillsimError(f"no engine array {array_id}", where="ds_sim_array")
-            view = np.ctypeslib.as_array(ptr, shape=(n.value,))
-            self._arrays[array_id] = view
-        return view
+        """A numpy view of one of the engine's arrays (writable). The view keeps this object
+        (and so the engine memory) alive; bind it once, it is not cached here (a cache would
+        make a cycle the collector cannot see through numpy)."""
+        n = C.c_size_t()
+        ptr = self._lib.ds_sim_array(self.handle, int(array_id), C.byref(n))
+        if not ptr:
+            raise DrillsimError(f"no engine array {array_id}", where="ds_sim_array")
+        return self._view(ptr, C.c_double, n.value)
 
     def stick(self) -> np.ndarray:
-        """A numpy view (int8) of the stick flags."""
-        if self._stick is None:
-            n = C.c_size_t()
-            ptr = self._lib.ds_sim_stick(self.handle, C.byref(n))
-            self._stick = np.ctypeslib.as_array(ptr, shape=(n.value,))
-        return self._stick
+        """A numpy view (int8) of the stick flags (keeps this object alive, as ``array``)."""
+        n = C.c_size_t()
+        ptr = self._lib.ds_sim_stick(self.handle, C.byref(n))
+        return self._view(ptr, C.c_int8, n.value)
+
+    def _view(self, ptr: Any, ctype: Any, n: int) -> np.ndarray:
+        block = (ctype * n).from_address(C.cast(ptr, C.c_void_p).value)
+        block._owner = self  # the memory lives as long as any view of it
+        return np.ctypeslib.as_array(block)
 
     def refresh_geometry(self) -> None:
         self._lib.ds_sim_refresh_geometry(self.handle)
