@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from drillsim.case import ROW_BYTES
+
 BUNDLED = Path(__file__).resolve().parents[1] / "fmu_src" / "drillsim" / "examples"
 STEP_CASE = (BUNDLED / "cases" / "string1_step.toml").read_text(encoding="utf-8")
 
@@ -348,7 +350,8 @@ def test_a_run_over_the_budget_says_so_and_needs_force(tmp_path: Path) -> None:
     step_case(tmp_path, "long.toml", end=1e7)
     line = one_line_error(cli(["run", "long.toml"], tmp_path), "over the budget",
                           "200,000,001 output rows")
-    assert re.search(r"~4\d\d\.\d\d GiB", line), line
+    gib = re.search(r"~(\d+\.\d\d) GiB", line)
+    assert gib and float(gib.group(1)) == pytest.approx(200_000_001 * ROW_BYTES / 2**30, abs=0.01)
     # --force goes on: the note is printed up front and the run starts (then SIGTERM)
     proc = _start(["run", "long.toml", "--force", "-o", "l.csv", "--quiet"], tmp_path)
     assert proc.stderr is not None

@@ -292,8 +292,8 @@ MAX_ROWS = 1_000_000
 #: Throughput used for the time estimate [node-steps per second]: the low end measured on a
 #: 2-core machine (13e6 for a 276-node string off bottom, 9.6e6 for 60,001 nodes).
 NODE_STEPS_PER_S = 5e6
-#: Memory per output row (a dict of ~21 floats) [bytes], measured.
-ROW_BYTES = 2400
+#: Memory per output row [bytes]: a dict of 21 floats measured 880 bytes (tracemalloc).
+ROW_BYTES = 1000
 #: A bit deeper than the last survey station by more than this [ft] needs extrapolation.
 SURVEY_REACH_TOL_FT = 0.01
 
