@@ -372,3 +372,46 @@ def test_a_run_over_the_budget_says_so_and_needs_force(tmp_path: Path) -> None:
     proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=60)
     assert proc.returncode == 143
+
+
+def test_sigkill_during_the_write_leaves_a_temporary_the_next_run_removes(
+        tmp_path: Path) -> None:
+    """A real SIGKILL while a 500,000-row survey table is being written."""
+    proc = _start(["survey", "vertical", "--step-ft", "0.01", "-o", "big.csv"], tmp_path)
+    t_end = time.monotonic() + 120
+    while not _tmp_leftovers(tmp_path):
+        assert proc.poll() is None, "finished before the temporary file was seen"
+        assert time.monotonic() < t_end
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    left = _tmp_leftovers(tmp_path)
+    assert len(left) == 1 and left[0].startswith(f".big.csv.{proc.pid}.")
+    assert not (tmp_path / "big.csv").exists()
+    ok = cli(["survey", "vertical", "--step-ft", "100", "-o", "big.csv"], tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    assert _tmp_leftovers(tmp_path) == []
+    assert (tmp_path / "big.csv").read_text().startswith("md_ft,")
+
+
+def _unshare_ok() -> bool:
+    import shutil
+
+    if shutil.which("unshare") is None or os.geteuid() != 0:
+        return False
+    return subprocess.run(["unshare", "--mount", "--propagation", "private", "true"],
+                          capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _unshare_ok(), reason="needs root and unshare for a read-only mount")
+def test_a_read_only_folder_is_one_line(tmp_path: Path) -> None:
+    """As root a chmod 555 folder is still writable: a read-only bind mount is not."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    step_case(tmp_path, end=0.2)
+    script = (f'mount --bind "{ro}" "{ro}" && mount -o remount,bind,ro "{ro}" && '
+              f'exec "{sys.executable}" -m drillsim.cli "$@"')
+    proc = subprocess.run(["unshare", "--mount", "--propagation", "private", "sh", "-c",
+                           script, "sh", "run", "c.toml", "-o", str(ro / "x.csv")],
+                          cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120)
+    one_line_error(proc, str(ro), "cannot write in this folder", "Read-only file system")

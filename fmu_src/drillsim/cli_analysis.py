@@ -229,7 +229,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask distributed scheduler (tcp://host:8786) instead of local processes")
     p.add_argument("--worker-timeout", type=Number(1, 3600, "s"), default=20.0,
-                   help="--scheduler: give up (saving the finished rows, exit 3) after this "
+                   help="--scheduler: give up (saving the finished rows, exit 2) after this "
                    "long with no worker [s] (default 20)")
     p.add_argument("-o", "--output", help="CSV file (default: CASE_sweep.csv here)")
     p.add_argument("--plot", metavar="OUT.png", help="also plot T_d, tau, analytical tau")
