@@ -243,7 +243,10 @@ def _check_components(comps) -> None:
         vals = (c.length_m, c.od_m, c.id_m, c.contact_m, c.area_m2, c.polar_moment_m4)
         assert all(math.isfinite(v) for v in vals)
         assert c.length_m >= 0 and c.od_m > c.id_m >= 0 and c.area_m2 > 0
-        assert c.joints is None or (isinstance(c.joints, int) and c.joints >= 0)
+        assert c.joints is None or (isinstance(c.joints, int) and 0 <= c.joints <= 10_000)
+        # physical bounds (issue 15): 100,000 ft per component, diameters up to 40 in
+        assert c.length_m <= 100_000 * 0.3048 * (1 + 1e-12)
+        assert c.od_m <= 40 * 0.0254 * (1 + 1e-12) and c.contact_m <= 40 * 0.0254 * (1 + 1e-12)
 
 
 @SETTINGS
@@ -432,6 +435,29 @@ def test_schedule_rows_load_or_raise(rows):
         assert err.where and "schedule" in err.where
         return
     assert all(math.isfinite(t) for t in sched.times_s)
+    # every accepted value lies in its column's physical range (issue 15), in SI at()
+    for t in sched.times_s:
+        assert 0 <= t <= 1e7
+        sp = sched.at(t)
+        assert abs(sp["block_velocity_setpoint"]) <= 10_000 * 0.3048 / 3600 * (1 + 1e-12)
+        assert abs(sp["top_drive_speed_setpoint"]) <= 300 * 2 * math.pi / 60 * (1 + 1e-12)
+        assert 0 <= sp["pump_flow"] <= 3000 * 3.785411784e-3 / 60 * (1 + 1e-12)
+
+
+@SETTINGS
+@given(col=st.sampled_from(["rop_ft_per_h", "top_drive_rpm", "flow_gpm", "tool_face_deg"]),
+       value=st.floats(allow_nan=False, allow_infinity=False))
+def test_schedule_ranges_are_exact(col, value):
+    """A value is accepted exactly when it lies in the documented range of its column."""
+    lo, hi = {"rop_ft_per_h": (-1e4, 1e4), "top_drive_rpm": (-300, 300),
+              "flow_gpm": (0, 3000), "tool_face_deg": (-720, 720)}[col]
+    try:
+        Schedule(["time_s", col], [[0.0, value]])
+    except DrillsimError as err:
+        assert not lo <= value <= hi
+        assert err.where == "schedule.rows[0]" and col in err.rule and f"{hi:g}" in err.rule
+        return
+    assert lo <= value <= hi
 
 
 @SETTINGS
