@@ -76,7 +76,9 @@ def _compare(model: Model, variant: int, on_bottom: bool) -> float:
         worst = max(worst, _relative(np.array(state_c[key])[None, :],
                                      np.array(state_py[key])[None, :]))
     assert state_c["stick"] == state_py["stick"]
-    assert c_sim.diagnostics() == py_sim.diagnostics()
+    c_diag = c_sim.diagnostics()
+    assert c_diag.pop("iterations") >= c_diag["steps"]  # at least one iteration a step
+    assert c_diag == py_sim.diagnostics()
     prof_c, prof_py = c_sim.profile(), py_sim.profile()
     for key in ("node_normal_force_n", "node_drag_n", "node_friction_torque_nm"):
         worst = max(worst, _relative(prof_c[key][None, :], prof_py[key][None, :]))

@@ -234,11 +234,12 @@ class Simulation:
 
     def diagnostics(self) -> dict[str, float]:
         """Solver counters: largest active-set iteration count, steps that hit the limit,
-        chatter runs, refined steps, internal steps."""
+        chatter runs, refined steps, internal steps and active-set iterations in all (the
+        last is not part of the state)."""
         d = self._engine.diagnostics()
         return {"max_iterations": d.max_iterations, "nonconverged_steps": d.nonconverged_steps,
                 "chatter_runs": d.chatter_runs, "refined_steps": d.refined_steps,
-                "steps": d.steps}
+                "steps": d.steps, "iterations": self._engine.total_iterations()}
 
     # ------------------------------------------------------------------ state
     def get_state(self) -> dict[str, Any]:
