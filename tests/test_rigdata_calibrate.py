@@ -223,3 +223,24 @@ def test_calibrate_cli_error_one_line(tmp_path):
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "--md-range-m" in proc.stderr and "TO must be greater" in proc.stderr
+
+
+def test_synthetic_friction_by_md_interval():
+    """An extra MD interval (4,250-5,000 ft) gets its own factor: both halves of the open
+    hole come back at the true 0.35 (within ±0.02), and the calibrated case carries the
+    interval as a friction.intervals row."""
+    s = synthetic_series()
+    r = stt.detect_states(s)
+    obs = cal.observations(s, r)
+    res = cal.calibrate(well_case(0.3, 0.3), obs, r.block_weight_n,
+                        intervals_m=[(4250 * FT, 5000 * FT)])
+    interval = next(p for p in res.parameters if p.name.startswith("interval"))
+    assert interval.value == pytest.approx(MU_OPEN, abs=0.02) and interval.fitted
+    assert res.parameter("open_hole").value == pytest.approx(MU_OPEN, abs=0.02)
+    assert res.parameter("cased").value == pytest.approx(MU_CASED, abs=0.02)
+    rows = res.calibrated_raw()["friction"]["intervals"]
+    assert rows[-1][:2] == [4250.0, 5000.0]
+    assert rows[-1][2] == pytest.approx(interval.value, abs=1e-4)
+    model = build_model(parse_case(res.calibrated_raw()))
+    mu, _ = model.friction_factors(np.array([4000.0, 4500.0]) * FT)
+    assert mu[1] == pytest.approx(interval.value, abs=1e-4)

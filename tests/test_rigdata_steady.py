@@ -164,8 +164,12 @@ def test_no_load_torque_adds_to_surface_torque(tmp_path):
 
 @pytest.fixture(scope="module")
 def lateral():
+    """String #1 in the lateral well with two casing sections of their own friction (the
+    dynamic engine gets them through its model file's friction table) over open hole."""
+    secs = [{"top_md_ft": 0, "shoe_md_ft": 1500, "friction": 0.15},
+            {"top_md_ft": 1500, "shoe_md_ft": 2500, "friction": 0.25}]
     return parse_case({"well": {"survey": "lateral", "hole_depth_ft": 5300.0,
-                                "casing_shoe_md_ft": 2500.0},
+                                "casing_sections": secs},
                        "string": {"components": "string1_dp_motor"},
                        "friction": {"cased": 0.2, "open_hole": 0.35}})
 

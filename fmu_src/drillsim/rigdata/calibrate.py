@@ -109,6 +109,7 @@ class Parameter:
     sd: float = math.nan
     note: str = ""
     rows: tuple[int, ...] = ()  # friction rows it sets (-1: mu_cased, -2: mu_open)
+    interval_m: tuple[float, float] | None = None  # an extra MD interval (top, bottom)
 
     def display(self) -> tuple[str, str, str]:
         """(name, value, ± sd) in field units."""
@@ -202,14 +203,14 @@ class CalibrationResult:
                         fr["cased"] = mu
                     elif r == -2:
                         fr["open_hole"] = mu
+                    elif p.interval_m is not None:
+                        extra.append(p)
                     elif r < len(secs):
                         secs[r]["friction"] = mu
-                    elif p.name.startswith("interval"):
-                        extra.append(p)
         for p in extra:
-            top, bottom = p.name.split(" ", 1)[1].strip("[] ft").split("-")
-            fr.setdefault("intervals", []).append([float(top.replace(",", "")),
-                                                   float(bottom.replace(",", "")),
+            assert p.interval_m is not None
+            top, bottom = p.interval_m
+            fr.setdefault("intervals", []).append([round(top / FT, 3), round(bottom / FT, 3),
                                                    round(p.value, 4)])
         return raw
 
@@ -322,7 +323,8 @@ def calibrate(case: Case, obs: Observations, block_weight_n: float,
         mu0 = mu_o
         extra_rows.append((top, bottom, mu0))
         params.append(Parameter(f"interval [{top / FT:,.0f}-{bottom / FT:,.0f} ft]", "friction",
-                                mu0, mu0, 0.0, 1.0, rows=(n_rows + j,)))
+                                mu0, mu0, 0.0, 1.0, rows=(n_rows + j,),
+                                interval_m=(top, bottom)))
     string_scale = float(np.median(obs.hook_load_n - block_weight_n))
     if not string_scale > 0:
         raise DrillsimError("the median string load (hook load − block weight) of the samples "
