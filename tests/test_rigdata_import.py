@@ -213,3 +213,28 @@ def test_import_cli_other_errors(tmp_path):
     one_line_error(drillsim("import", str(SAMPLE), "-o", str(tmp_path / "o.csv"),
                             "--case-dir", str(tmp_path), "--tubular", "16VIRG33"),
                    "--mud-weight-ppg")
+
+
+def test_witsml_depth_indexed_log(tmp_path):
+    """A depth-indexed log (indexType measured depth, index in ft, a declared null): index in
+    m, values converted, null flagged; drillsim import writes an md_ft index column."""
+    xml = tmp_path / "depthlog.xml"
+    xml.write_text(
+        '<?xml version="1.0" encoding="UTF-8"?><logs xmlns="http://www.witsml.org/schemas/'
+        '1series" version="1.4.1.1"><log uidWell="w" uidWellbore="b" uid="D1"><nameWell>W'
+        '</nameWell><name>DepthLog</name><indexType>measured depth</indexType><indexCurve>'
+        'DEPTH</indexCurve><nullValue>-999.25</nullValue><logCurveInfo uid="DEPTH"><mnemonic>'
+        'DEPTH</mnemonic><unit>ft</unit></logCurveInfo><logCurveInfo uid="HKLD"><mnemonic>HKLD'
+        '</mnemonic><unit>klbf</unit></logCurveInfo><logData><mnemonicList>DEPTH,HKLD'
+        '</mnemonicList><unitList>ft,klbf</unitList><data>1000,200</data><data>1010,-999.25'
+        '</data><data>1020,202</data></logData></log></logs>', encoding="utf-8")
+    well = read_witsml(xml)
+    s = log_series(find_log(well, "DepthLog"))
+    assert s.index_kind == "depth"
+    np.testing.assert_allclose(s.index, np.array([1000, 1010, 1020]) * FT)
+    assert s.values["hook_load"][2] == pytest.approx(202e3 * LBF)
+    assert s.flags["hook_load"][1] == sr.NULL
+    out = tmp_path / "d.csv"
+    proc = drillsim("import", str(xml), "--log", "DepthLog", "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "md_ft,hook_load_lbf" in out.read_text()
