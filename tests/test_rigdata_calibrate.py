@@ -244,3 +244,27 @@ def test_synthetic_friction_by_md_interval():
     model = build_model(parse_case(res.calibrated_raw()))
     mu, _ = model.friction_factors(np.array([4000.0, 4500.0]) * FT)
     assert mu[1] == pytest.approx(interval.value, abs=1e-4)
+
+
+def test_torque_tare_recovered():
+    """A constant 1,000 N·m added to every measured surface torque (a top drive's own torque
+    the case does not know): the fitted tare comes back within 5 %, the friction unchanged."""
+    s = synthetic_series()
+    shifted = RigSeries(s.index_kind, s.index, dict(s.values), s.flags, s.source)
+    shifted.values["surface_torque"] = s.values["surface_torque"] + 1000.0
+    r = stt.detect_states(shifted)
+    res = cal.calibrate(well_case(0.3, 0.3), cal.observations(shifted, r), r.block_weight_n)
+    tare = res.parameter("torque_tare")
+    assert tare.value == pytest.approx(1000.0, rel=0.05) and tare.sd < 100.0
+    assert res.parameter("open_hole").value == pytest.approx(MU_OPEN, abs=0.02)
+
+
+def test_calibrate_refuses_to_overwrite_its_input(tmp_path):
+    case = tmp_path / "c.toml"
+    case.write_text((EXAMPLES / "volve_f4_run3.toml").read_text().replace(
+        '"volve_f4_run3_', f'"{EXAMPLES.as_posix()}/volve_f4_run3_'))
+    proc = subprocess.run(
+        [sys.executable, "-m", "drillsim.cli", "calibrate", str(EXAMPLES / "volve_f4_trip.csv"),
+         "--case", str(case), "-o", str(case)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "also an input" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

@@ -67,6 +67,14 @@ def _time(text: str | None, option: str, start: datetime | None) -> float | None
     return (stamp - start).total_seconds()
 
 
+def _not_an_input(out: Path, option: str, *inputs: str | Path) -> None:
+    """An output must not replace an input of the same command."""
+    for inp in inputs:
+        if Path(inp).exists() and Path(inp).resolve() == out.resolve():
+            raise DrillsimError(f"{out} is also an input of this command: give another "
+                                "output file", where=option)
+
+
 def _load(args: argparse.Namespace):
     from .rigdata.loader import load_log
 
@@ -77,6 +85,7 @@ def _load(args: argparse.Namespace):
 def _cmd_import(args: argparse.Namespace) -> int:
     series = _load(args)
     out = Path(args.output) if args.output else Path(Path(args.source).stem + "_rig.csv")
+    _not_an_input(out, "-o", args.source)
     series.write_csv(out)
     counts = series.flag_counts()
     flagged = "; ".join(f"{ch}: " + ", ".join(f"{n} {k}" for k, n in c.items())
@@ -115,6 +124,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
     began = time.perf_counter()
     case = load_case(args.case)
+    stem = Path(args.output).with_suffix("") if args.output else Path(
+        Path(case.source).stem + "_calibrated")
+    out = Path(args.output) if args.output else stem.with_suffix(".toml")
+    for option, path in (("-o", out), ("--plot", args.plot), ("--report", args.report),
+                         ("--samples", args.samples)):
+        if path:
+            _not_an_input(Path(path), option, case.source, args.log_file)
     args.source = args.log_file
     series = _load(args)
     rules = states.StateRules(block_weight_n=None if args.block_weight_lbf is None
@@ -142,9 +158,6 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     print(f"fitted to {int(res.used.sum())} steady samples of {len(obs)} selected")
     for line in broomstick.report_lines(res):
         print(line)
-    stem = Path(args.output).with_suffix("") if args.output else Path(
-        Path(case.source).stem + "_calibrated")
-    out = Path(args.output) if args.output else stem.with_suffix(".toml")
     write_case(out, res.calibrated_raw(), header=f"calibrated by drillsim calibrate from "
                f"{Path(args.log_file).name}", from_folder=Path(case.folder))
     msg = f"wrote {out}"
