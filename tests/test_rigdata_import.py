@@ -194,6 +194,9 @@ def test_import_cli_writes_series_and_case(tmp_path):
                                                        "values, the mnemonicList has")),
     (lambda t: t.replace("<logData>", "<logData", 1), ("GwdTime_00001.xml", "line",
                                                         "not well-formed XML")),
+    (lambda t: t.replace(".000Z,", ".000,"), ("GwdTime_00001.xml", "without a time zone")),
+    (lambda t: __import__("re").sub(r"<data>.*?</data>", "", t), ("GwdTime_00001.xml",
+                                                                   "has no data rows")),
 ])
 def test_witsml_errors_are_one_line(tmp_path, edit, needles):
     folder = tmp_path / "export"
@@ -210,6 +213,9 @@ def test_import_cli_other_errors(tmp_path):
     p.write_text("TIME,HKLD\ns,klbf\n0,1\n0,2\n")
     one_line_error(drillsim("import", str(p), "-o", str(tmp_path / "o.csv")), "x.csv",
                    "line 4", "repeated index value")
+    las = tmp_path / "g.las"
+    las.write_text("garbage\n~A\n1 2\n")
+    one_line_error(drillsim("import", str(las), "-o", str(tmp_path / "o.csv")), "g.las")
     one_line_error(drillsim("import", str(SAMPLE), "-o", str(tmp_path / "o.csv"),
                             "--case-dir", str(tmp_path), "--tubular", "16VIRG33"),
                    "--mud-weight-ppg")

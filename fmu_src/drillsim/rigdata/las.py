@@ -29,11 +29,18 @@ def read_las_log(path: str | Path, mapping: dict[str, str] | None = None) -> sr.
     source = str(path)
     if not path.is_file():
         raise DrillsimError("no such file", source)
+    import logging
+
+    log = logging.getLogger("lasio")
+    level = log.level
+    log.setLevel(logging.CRITICAL)  # lasio logs its complaints; they become our one line
     try:
         las = lasio.read(str(path), null_policy="none", ignore_header_errors=False)
     except Exception as exc:  # lasio raises many types; the message names the line
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise DrillsimError(f"not a readable LAS file ({first})", source) from None
+    finally:
+        log.setLevel(level)
     curves = list(las.curves)
     if len(curves) < 2:
         raise DrillsimError("needs an index curve and at least one data curve", source,

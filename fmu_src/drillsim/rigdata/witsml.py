@@ -445,6 +445,9 @@ def _pick(log: Log, channel: str, mapping: dict[str, str]) -> str | None:
 def log_series(log: Log, mapping: dict[str, str] | None = None) -> sr.RigSeries:
     """The canonical rig channels of one log, converted by declared unit and flagged."""
     mapping = mapping or {}
+    if log.index.size == 0:
+        raise DrillsimError(f"log {log.name} has no data rows", log.files[0],
+                            f"log[uid={log.uid}]/logData")
     values, flags, origin = {}, {}, {}
     for ch, quantity in sr.CHANNELS.items():
         m = _pick(log, ch, mapping)
