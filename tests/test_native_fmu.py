@@ -469,6 +469,27 @@ def test_c_host_in_an_empty_environment_gives_the_python_outputs(plant, host, tm
     assert np.all(rows[:, 1 + OUTPUTS.index("static_hook_load")] == sim.static_hook_load_n)
 
 
+def test_c_host_runs_the_lumped_plant_with_the_lumped_simulators_outputs(host, tmp_path):
+    from drillsim.lumped import LumpedSimulation
+
+    fmu = native_fmu.export_fmu(CASE, tmp_path / "LumpedDrillString.fmu",
+                                model="LumpedDrillString", platforms=["linux64"])
+    folder = extract(fmu, tmp_path)
+    sim = LumpedSimulation(load_case(CASE))
+    n, hook, torque, flow = 150, 0.95 * sim.static_hook_load_n, 7000.0, 0.02
+    proc = subprocess.run([str(host), "plant", str(folder), native_fmu.guid_of(fmu), str(H),
+                           str(n), repr(hook), repr(torque), repr(flow)],
+                          capture_output=True, text=True, env=env_empty(), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    rows = _host_rows(proc.stdout)
+    ref = [sim.outputs()] + [sim.step(hook, torque, flow, H) for _ in range(n)]
+    for j, name in enumerate(OUTPUTS):
+        if name in ("tool_face_mwd", "static_hook_load"):
+            continue
+        assert close(rows[:, 1 + j], np.array([r[name] for r in ref])) <= RTOL, name
+    assert rows[-1, 1 + OUTPUTS.index("top_drive_speed")] > 0.5
+
+
 def test_sources_recompile_clean_with_sanitizers_and_states_check_in_the_c_host(
         plant, host, tmp_path):
     """sources/ rebuilt with gcc -fsanitize=address,undefined; the host's state checks

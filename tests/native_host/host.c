@@ -3,7 +3,8 @@
  * would be: dlopen the FMU's binary, instantiate, step, print the outputs. No Python.
  *
  *   host plant DIR GUID H N HOOK TORQUE FLOW
- *       open loop: the extracted DrillString FMU in DIR, inputs held at HOOK [N],
+ *       open loop: the extracted plant FMU in DIR (DrillString or LumpedDrillString: the
+ *       library in DIR/binaries/linux64 names the model), inputs held at HOOK [N],
  *       TORQUE [N.m], FLOW [m3/s], N steps of H [s]; prints t and the 17 Real outputs and
  *       on_bottom (CSV, %.17g) after initialization and after every step.
  *   host loop DIR GUID CDIR CID CGUID H N T_STEP SPEED KP TI LIMIT
@@ -23,6 +24,7 @@
  * 2 kp, 3 ti, 4 torque_limit, 5 torque). Exit status 0 on success, 1 on any FMI error.
  */
 #define _POSIX_C_SOURCE 200809L
+#include <dirent.h>
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -81,11 +83,42 @@ static void *sym(void *lib, const char *name)
 
 #define LOAD(f, name) *(void **)(&(f)->name) = sym((f)->lib, "fmi2" #name)
 
-static void open_fmu(fmu *f, const char *dir, const char *id, const char *guid,
+/* The model identifier: the name of the one .so in DIR/binaries/linux64 (into id). */
+static void find_identifier(const char *dir, char *id, size_t len)
+{
+    char path[4096];
+    DIR *d;
+    struct dirent *e;
+    snprintf(path, sizeof path, "%s/binaries/linux64", dir);
+    d = opendir(path);
+    if (d == NULL) {
+        fprintf(stderr, "host: no folder %s\n", path);
+        exit(1);
+    }
+    id[0] = '\0';
+    while ((e = readdir(d)) != NULL) {
+        size_t n = strlen(e->d_name);
+        if (n > 3 && strcmp(e->d_name + n - 3, ".so") == 0 && n - 3 < len) {
+            memcpy(id, e->d_name, n - 3);
+            id[n - 3] = '\0';
+        }
+    }
+    closedir(d);
+    if (id[0] == '\0') {
+        fprintf(stderr, "host: no shared library in %s\n", path);
+        exit(1);
+    }
+}
+
+static void open_fmu(fmu *f, const char *dir, const char *id_or_null, const char *guid,
                      const char *instance)
 {
     static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
-    char path[4096], uri[4096];
+    char path[4096], uri[4096], id[256];
+    if (id_or_null != NULL)
+        snprintf(id, sizeof id, "%s", id_or_null);
+    else
+        find_identifier(dir, id, sizeof id);
     snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, id);
     f->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (f->lib == NULL) {
@@ -163,7 +196,7 @@ static int run_plant(char **a)
     const long n = atol(a[3]);
     const fmi2ValueReference vin[3] = {0, 1, 2};
     const double u[3] = {atof(a[4]), atof(a[5]), atof(a[6])};
-    open_fmu(&p, a[0], "DrillString", a[1], "plant");
+    open_fmu(&p, a[0], NULL, a[1], "plant");
     start(&p);
     check(p.SetReal(p.c, vin, 3, u), "SetReal");
     print_plant(&p, 0.0);
