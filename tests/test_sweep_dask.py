@@ -7,7 +7,8 @@
 - workers in another working directory that cannot see the client's folder (a tmpfs mounted
   over it in their own mount namespace) still run every point: tasks carry file contents;
 - all workers killed mid-sweep: the client ends within 30 s with the default timeout,
-  non-zero, the finished rows saved, and a second run resumes from them.
+  exit 2, the finished rows saved (a second run resumes from them, as any sweep);
+- the scheduler killed mid-sweep: the same, at once.
 """
 
 from __future__ import annotations
@@ -293,9 +294,55 @@ def test_killing_every_worker_ends_the_sweep_with_rows_saved(
     assert took < 30, took
     assert proc.returncode == 2, err
     assert "Traceback" not in err
+    assert all(line.startswith("drillsim: ") for line in err.strip().splitlines()), err
     last = err.strip().splitlines()[-1]
     assert "no Dask worker for 20 s" in last and "finished rows saved in" in last, last
     saved = _rows(out)
     assert 2 <= len(saved) < 13
     assert all(r["error"] == "" for r in saved)
     print(f"all workers killed: client ended {took:.1f} s later, {len(saved)} rows saved")
+
+
+def test_losing_the_scheduler_ends_the_sweep_with_rows_saved(
+        tmp_path_factory: pytest.TempPathFactory) -> None:
+    client_dir = tmp_path_factory.mktemp("client_lost")
+    out = client_dir / "s.csv"
+    port = _free_port()
+    sched = subprocess.Popen([*DASK, "--host", "127.0.0.1", "--port", str(port),
+                              "--no-dashboard"], cwd=client_dir, env=_env(),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    address = f"tcp://127.0.0.1:{port}"
+    workers: list[subprocess.Popen] = []
+    try:
+        _wait_port(port)
+        workers = start_workers(address, 1, client_dir, hide=None)
+        _workers_joined(address, 1)
+        args = ["sweep", "string1_step", "--md-ft", "2000:5000:250", "--method", "speed",
+                "--scheduler", address, "-o", str(out), "--quiet"]
+        proc = subprocess.Popen([sys.executable, "-m", "drillsim.cli", *args], cwd=client_dir,
+                                env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        t_end = time.monotonic() + 240
+        while True:
+            try:
+                if len(_rows(out)) >= 1:
+                    break
+            except (OSError, csv.Error):
+                pass
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < t_end, "no point finished"
+            time.sleep(0.1)
+        sched.send_signal(signal.SIGKILL)
+        lost = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+        took = time.monotonic() - lost
+    finally:
+        _stop(sched)
+        for w in workers:
+            _stop(w)
+    assert took < 30, took
+    assert proc.returncode == 2, err
+    lines = err.strip().splitlines()
+    assert all(line.startswith("drillsim: ") for line in lines), err  # no logged tracebacks
+    assert "lost the scheduler" in lines[-1] and "finished rows saved in" in lines[-1]
+    assert 1 <= len(_rows(out)) < 13

@@ -132,6 +132,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise DrillsimError("give --md-ft START:STOP:STEP and/or --set KEY=START:STOP:STEP",
                             where="sweep")
     scheduler = scheduler_address(args.scheduler)
+    if scheduler is not None:
+        from .sweep import quiet_dask_logging
+
+        quiet_dask_logging()
     case = load_case(args.case)
     protect(input_files(case))
     out = Path(args.output) if args.output else Path(Path(case.source).stem + "_sweep.csv")
@@ -163,6 +167,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
     names = list(STUDIES) if args.name == "all" else [args.name]
     scheduler = scheduler_address(args.scheduler)
+    if scheduler is not None:
+        from .sweep import quiet_dask_logging
+
+        quiet_dask_logging()
     run_studies(names, out_folder(args.out, "--out"), workers=args.workers, scheduler=scheduler,
                 progress=_show_progress(args), markdown=args.markdown)
     return 0

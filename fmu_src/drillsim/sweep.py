@@ -396,18 +396,27 @@ def _run_on_dask(client: Any, submit: list[tuple[dict[str, float], tuple]],
     """Submit every task, hand each result to ``finished``; SweepAborted when no worker is
     left for ``worker_timeout_s`` or the scheduler is gone (the finished rows were handed
     over by then)."""
+    from asyncio import CancelledError
+
     from distributed import wait
 
     futures = {client.submit(run_portable_point, *args, pure=False): p for p, args in submit}
     pending = set(futures)
     alone_since: float | None = None
+    lost = "lost the scheduler"
     try:
         while pending:
             try:
                 done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 done = set()
+            except (Exception, CancelledError) as exc:  # futures cancelled: scheduler gone
+                raise SweepAborted(f"{lost} ({type(exc).__name__}); {len(pending)} points not "
+                                   "done", where=address) from None
+            cancelled = [f for f in done if f.status == "cancelled"]
             for fut in done:
+                if fut.status == "cancelled":
+                    continue
                 p = futures[fut]
                 try:
                     row = fut.result()
@@ -415,13 +424,16 @@ def _run_on_dask(client: Any, submit: list[tuple[dict[str, float], tuple]],
                     row = {**p, **{c: math.nan for c in RESULT_COLUMNS[1:]},
                            "error": f"{type(exc).__name__}: {exc}".replace("\n", " ")}
                 finished(p, row)
+            if cancelled:
+                raise SweepAborted(f"{lost}: {len(pending) + len(cancelled)} points cancelled",
+                                   where=address)
             if not pending:
                 break
             try:
                 n_workers = len(client.nthreads())
-            except Exception as exc:
-                raise SweepAborted(f"lost the scheduler ({type(exc).__name__}); "
-                                   f"{len(pending)} points not done", where=address) from None
+            except (Exception, CancelledError) as exc:
+                raise SweepAborted(f"{lost} ({type(exc).__name__}); {len(pending)} points not "
+                                   "done", where=address) from None
             if n_workers:
                 alone_since = None
             elif alone_since is None:
@@ -432,7 +444,25 @@ def _run_on_dask(client: Any, submit: list[tuple[dict[str, float], tuple]],
                                    where=address)
     finally:
         if pending:
-            client.cancel(list(pending))
+            try:
+                client.cancel(list(pending))
+            except (Exception, CancelledError):  # the scheduler may be gone
+                pass
+
+
+def quiet_dask_logging() -> None:
+    """Silence distributed's loggers for the rest of this process (the CLI does this for a
+    sweep on a scheduler): a lost connection logs tracebacks from its event-loop thread even
+    after the client is closed, and the sweep reports what happened in one line."""
+    import logging
+
+    try:  # its import configures its loggers: import it first
+        import distributed  # noqa: F401
+    except ImportError:
+        return
+    for name in ["distributed", *list(logging.root.manager.loggerDict)]:
+        if name.split(".")[0] == "distributed":
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _key(point: dict[str, Any], keys: Sequence[str]) -> tuple[float, ...]:
