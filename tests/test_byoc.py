@@ -220,6 +220,10 @@ def test_units_are_declared_and_checked(acme, rotary_step):
     assert ports["top_drive_speed"] == ("input", "rad/s")
     assert ports["top_drive_torque"] == ("output", "N.m")
     assert md.coSimulation.modelIdentifier == "AcmeTopDriveSpeed"
+    with zipfile.ZipFile(acme["good"]) as zf:  # the torque is held: no direct feedthrough
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    assert [u.get("dependencies") for u in root.iterfind("ModelStructure/Outputs/Unknown")] \
+        == [""]
     with pytest.raises(DrillsimError, match=r"unit mismatch: DrillString.top_drive_speed is "
                                             r"\[rad/s\], TopDrivePI.top_drive_speed is \[rpm\]"):
         run_system(rotary_step, replace={"TopDrivePI": acme["rpm"]})

@@ -23,6 +23,7 @@ import subprocess
 import sys
 import sysconfig
 import tarfile
+import warnings
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -263,8 +264,10 @@ oms_setResultFile(model, "{csv}")
 oms_setLoggingInterval(model, {interval})
 oms_instantiate(model)
 oms_initialize(model)
-oms_simulate(model)
+status = oms_simulate(model)
+io.stderr:write("OMS-SIMULATED " .. tostring(status) .. "\\n")
 oms_terminate(model)
+io.stderr:write("OMS-TERMINATED\\n")
 oms_delete(model)
 """
 
@@ -273,26 +276,32 @@ def run_omsimulator(binary: Path, ssp: Path, work: Path, interval: float = 0.1
                     ) -> tuple[dict[str, np.ndarray], str]:
     """Run ``ssp`` unchanged in OMSimulator through its Lua API, which takes the SSP's
     default experiment (its command line stops at 1 s unless given --stopTime); returns the
-    result (``"time"`` and ``"Comp.var"``, the last row of each time) and the log."""
+    result (``"time"`` and ``"Comp.var"``, the last row of each time) and the log.
+
+    A crash after the model terminated (pythonfmu 0.7.0's interpreter teardown in a C++
+    host, FMI_NOTES.md) is reported as a warning when the result is complete; a crash
+    before is a failure."""
     csv_path = work / f"{ssp.stem}_oms.csv"
     script = work / f"{ssp.stem}.lua"
     script.write_text(_LUA.format(ssp=ssp, csv=csv_path, interval=interval), encoding="utf-8")
     proc = subprocess.run([str(binary), str(script)], cwd=work, capture_output=True, text=True,
                           timeout=3600, env={**os.environ, **python_embedding_env()})
     log = proc.stdout + proc.stderr
+    assert "OMS-SIMULATED 0" in log, (proc.returncode, log[-3000:])  # oms_status_ok
     with csv_path.open(newline="") as fh:
         rows = list(csv.reader(fh))
-    model = read_ssp(ssp).name
-    prefix = f"{model}.{model}."
+    system = read_ssp(ssp)
+    prefix = f"{system.name}.{system.name}."
     header = [h.strip().removeprefix(prefix) for h in rows[0]]
     data = np.array([[float(x) for x in r] for r in rows[1:] if r])
     last = np.r_[np.diff(data[:, 0]) > 0, True]  # OMSimulator writes some times twice
     result = {h: data[last, i] for i, h in enumerate(header)}
-    system = read_ssp(ssp)
-    complete = result["time"][-1] == pytest.approx(system.stop_time)
-    if proc.returncode != 0 and not (complete and any(a in log for a in EXIT_ABORTS)):
-        pytest.fail(f"OMSimulator failed ({proc.returncode}):\n{log[-3000:]}")
-    assert complete, (result["time"][-1], log[-3000:])
+    assert result["time"][-1] == pytest.approx(system.stop_time), log[-3000:]
+    if proc.returncode != 0:
+        if "OMS-TERMINATED" not in log:
+            pytest.fail(f"OMSimulator failed ({proc.returncode}):\n{log[-3000:]}")
+        warnings.warn(f"OMSimulator exited with {proc.returncode} after {ssp.name} had "
+                      "terminated (pythonfmu teardown), result complete", stacklevel=2)
     return result, log
 
 
@@ -328,6 +337,7 @@ def oms_and_drillsim(built, omsimulator, tmp_path_factory) -> dict[str, dict]:
     return out
 
 
+@pytest.mark.slow
 def test_omsimulator_runs_the_stock_systems_without_algebraic_loops(oms_and_drillsim):
     for name, res in oms_and_drillsim.items():
         log = res["log"]
@@ -338,28 +348,35 @@ def test_omsimulator_runs_the_stock_systems_without_algebraic_loops(oms_and_dril
         assert not bad, (name, bad)
 
 
+@pytest.mark.slow
 def test_omsimulator_ends_where_drillsim_cosim_ends(oms_and_drillsim):
-    """OMSimulator's fixed-step master against ``drillsim cosim``: the tool face at the end of
-    the slide and the WOB, and the rotary step's top-drive speed (printed for the record)."""
+    """OMSimulator's fixed-step master is a Jacobi master: it gives ``drillsim cosim
+    --method jacobi``'s result (as libcosim does) up to the 12 digits of its CSV; the
+    Gauss–Seidel run (one step less delay per loop) ends within a fraction of a degree and
+    of an rpm. Tool face at the end of the slide, WOB, the rotary step's top-drive speed."""
     from drillsim.units import LBF, RPM
 
     slide = oms_and_drillsim["slide_toolface.ssp"]
     oms = slide["oms"]
-    for method in ("gauss-seidel", "jacobi"):
-        ours = slide[method]
-        tf_oms, tf_ours = oms["DrillString.tool_face"][-1], ours["DrillString.tool_face"][-1]
-        wob_oms, wob_ours = oms["DrillString.wob"][-1], ours["DrillString.wob"][-1]
-        print(f"slide_toolface end, OMSimulator vs drillsim cosim ({method}): tool face "
-              f"{tf_oms:.2f} / {tf_ours:.2f} deg, WOB {wob_oms / LBF:.1f} / "
-              f"{wob_ours / LBF:.1f} lbf")
-        # the held tool face: 90 deg within the controller's deadband in both
-        assert abs((tf_oms - tf_ours + 180.0) % 360.0 - 180.0) < 2.0, method
-        assert wob_oms == pytest.approx(wob_ours, rel=0.02), method
+    tf_oms, wob_oms = oms["DrillString.tool_face"][-1], oms["DrillString.wob"][-1]
     rotary = oms_and_drillsim["rotary_step.ssp"]
     rpm_oms = rotary["oms"]["DrillString.top_drive_speed"][-1] / RPM
-    for method in ("gauss-seidel", "jacobi"):
+    for method in ("jacobi", "gauss-seidel"):
+        ours = slide[method]
+        tf_ours, wob_ours = ours["DrillString.tool_face"][-1], ours["DrillString.wob"][-1]
         rpm_ours = rotary[method]["DrillString.top_drive_speed"][-1] / RPM
-        print(f"rotary_step end, OMSimulator vs drillsim cosim ({method}): top drive "
-              f"{rpm_oms:.3f} / {rpm_ours:.3f} rpm")
-        assert rpm_oms == pytest.approx(rpm_ours, abs=0.05)
+        print(f"\nOMSimulator vs drillsim cosim --method {method}: slide_toolface at "
+              f"{oms['time'][-1]:g} s: tool face {tf_oms:.6f} / {tf_ours:.6f} deg, WOB "
+              f"{wob_oms / LBF:.4f} / {wob_ours / LBF:.4f} lbf; rotary_step at "
+              f"{rotary['oms']['time'][-1]:g} s: top drive {rpm_oms:.6f} / {rpm_ours:.6f} rpm")
+        tf_diff = abs((tf_oms - tf_ours + 180.0) % 360.0 - 180.0)
+        if method == "jacobi":
+            assert tf_diff < 1e-6
+            assert wob_oms == pytest.approx(wob_ours, rel=1e-6)
+            assert rpm_oms == pytest.approx(rpm_ours, rel=1e-6)
+        else:
+            assert tf_diff < 0.5
+            assert wob_oms == pytest.approx(wob_ours, rel=1e-3)
+            assert rpm_oms == pytest.approx(rpm_ours, abs=0.05)
+    assert abs(tf_oms - 90.0) < 5.0  # held at the set point within the deadband
     assert rpm_oms == pytest.approx(60.0, abs=1.5)

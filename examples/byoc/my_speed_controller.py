@@ -42,6 +42,11 @@ spelled exactly alike (drillsim's FMUs use "rad/s" and "N.m"). This example show
 declare them anyway: ``to_xml`` (which pythonfmu calls at build time to write
 modelDescription.xml) is extended to add ``unit`` attributes and a <UnitDefinitions> block.
 Set DECLARE_UNITS = False to build the same FMU without units.
+
+Dependencies: the torque is computed in doStep and held until the next one, so it does not
+depend on the inputs set at the same communication point. ``to_xml`` says so in
+<ModelStructure> (``dependencies=""``); without it FMI means "depends on every input" and a
+master that checks (OMSimulator) reports an algebraic loop through the drill string.
 """
 
 from __future__ import annotations
@@ -167,6 +172,9 @@ class AcmeTopDriveSpeed(Fmi2Slave):
 
     def to_xml(self, model_options=None):
         root = super().to_xml(model_options or {})
+        # no direct feedthrough: every output is computed in do_step and held
+        for unknown in root.iterfind("ModelStructure/Outputs/Unknown"):
+            unknown.set("dependencies", "")
         return add_units(root, UNITS) if DECLARE_UNITS else root
 
     def exit_initialization_mode(self):
