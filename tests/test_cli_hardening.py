@@ -71,7 +71,7 @@ def _tmp_leftovers(folder: Path) -> list[str]:
 
 # --------------------------------------------------------------------------- option ranges
 
-@pytest.mark.parametrize("args, words", [
+BAD_OPTIONS = [
     (["run", "string1_step", "--end-time", "nan"], ["--end-time", "finite"]),
     (["run", "string1_step", "--end-time", "inf"], ["--end-time", "finite"]),
     (["run", "string1_step", "--end-time", "-5"], ["--end-time", "> 0"]),
@@ -98,10 +98,24 @@ def _tmp_leftovers(folder: Path) -> list[str]:
     (["slide-study", "--workers", "-3"], ["--workers"]),
     (["run"], ["the following arguments are required"]),
     (["nosuchcommand"], ["invalid choice"]),
-])
-def test_bad_options_are_one_line(tmp_path: Path, args: list[str], words: list[str]) -> None:
-    proc = cli(args, tmp_path, timeout=60)
-    one_line_error(proc, *words)
+]
+
+
+def cli_many(cases: list[tuple[list[str], list[str]]], cwd: Path) -> None:
+    """Run independent CLI calls three at a time; each must be its one-line error."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        procs = list(pool.map(lambda c: cli(c[0], cwd, timeout=120), cases))
+    for (args, words), proc in zip(cases, procs, strict=True):
+        try:
+            one_line_error(proc, *words)
+        except AssertionError as exc:
+            raise AssertionError(f"drillsim {' '.join(args)}: {exc}") from None
+
+
+def test_bad_options_are_one_line(tmp_path: Path) -> None:
+    cli_many(BAD_OPTIONS, tmp_path)
     assert list(tmp_path.iterdir()) == []  # nothing written
 
 
@@ -187,8 +201,7 @@ def test_outputs_never_replace_inputs_or_special_files(tmp_path: Path) -> None:
         (["slide-study", "--out", "afile"], ["--out", "must be a folder"]),
         (["study", "lumped", "--out", "afile"], ["--out"]),
     ]
-    for args, words in cases:
-        one_line_error(cli(args, tmp_path), *words)
+    cli_many(cases, tmp_path)
     assert _snapshot(*inputs) == inputs
     assert stat.S_ISFIFO(os.stat(tmp_path / "fifo").st_mode)
     assert not (tmp_path / "r.csv").exists()  # --plot checked before the run wrote the CSV
