@@ -744,6 +744,56 @@ def test_omsimulator_closed_loop_native_plant_and_c_controller(loop_plant, pi_fm
     torque_equal(res["C.top_drive_torque"], ref[:, 2])
 
 
+def pythonfmu_host_environment() -> dict[str, str]:
+    """What a non-Python host needs for the pythonfmu blocks (docs/fmu_hosts.md, section 6):
+    this Python's libpython preloaded, its home, the packages, and the system allocator
+    (with pymalloc, OMSimulator aborted at Py_FinalizeEx in 7-8 of 20 runs of
+    slide_toolface)."""
+    import site
+    import sysconfig
+
+    lib = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    return {**env_empty(), "LD_PRELOAD": str(lib), "PYTHONHOME": sys.base_prefix,
+            "PYTHONPATH": site.getsitepackages()[0], "PYTHONMALLOC": "malloc"}
+
+
+@pytest.fixture(scope="module")
+def standard_systems(tmp_path_factory) -> Path:
+    """build_fmu.py's FMUs (native plants, pythonfmu blocks) and the standard systems."""
+    from drillsim.ssp import standard_systems as write_systems
+
+    out = tmp_path_factory.mktemp("build")
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out),
+                           "--platforms", "linux64"], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    write_systems(out, out / "systems")
+    return out / "systems"
+
+
+def test_omsimulator_runs_the_standard_systems_with_pythonfmu_blocks(standard_systems,
+                                                                     omsimulator, tmp_path):
+    """rotary_step (40 s: 60 rpm reached) and slide_toolface (three short runs: its
+    ToolFaceController loads scipy) in OMSimulator with the documented environment: every
+    run exits cleanly."""
+    env = pythonfmu_host_environment()
+    if not Path(env["LD_PRELOAD"]).is_file():
+        pytest.skip(f"{env['LD_PRELOAD']} not found: this Python has no shared libpython")
+    runs = [("rotary_step", 40.0)] + [("slide_toolface", 5.0)] * 3
+    for i, (name, stop) in enumerate(runs):
+        result = tmp_path / f"{name}_{i}.csv"
+        proc = subprocess.run([str(omsimulator), str(standard_systems / f"{name}.ssp"),
+                               f"--stopTime={stop}", f"--resultFile={result}"],
+                              capture_output=True, text=True, env=env, cwd=tmp_path,
+                              timeout=600)
+        assert proc.returncode == 0, (name, i, proc.returncode, proc.stdout[-1500:],
+                                      proc.stderr[-1500:])
+        data = np.genfromtxt(result, delimiter=",", names=True, deletechars="")
+        assert data["time"][-1] == pytest.approx(stop)
+        if name == "rotary_step":
+            speed = [n for n in data.dtype.names if n.endswith("DrillString.top_drive_speed")]
+            assert speed and data[speed[0]][-1] == pytest.approx(LOOP_SPEED, rel=0.02)
+
+
 # --------------------------------------------------------------------------- CLI
 
 
