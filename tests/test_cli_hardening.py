@@ -428,3 +428,17 @@ def test_a_read_only_folder_is_one_line(tmp_path: Path) -> None:
                            script, "sh", "run", "c.toml", "-o", str(ro / "x.csv")],
                           cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120)
     one_line_error(proc, str(ro), "cannot write in this folder", "Read-only file system")
+
+
+def test_inputs_are_protected_per_command_only(tmp_path: Path, capsys) -> None:
+    """In one process (scripts, tests) an input of one call may be the output of the next."""
+    from drillsim.cli import main
+
+    path = tmp_path / "s.csv"
+    path.write_bytes((BUNDLED / "surveys" / "vertical.csv").read_bytes())
+    before = path.read_bytes()
+    assert main(["survey", str(path), "-o", str(path)]) == 2
+    assert "input of this command" in capsys.readouterr().err
+    assert path.read_bytes() == before
+    assert main(["survey", "vertical", "--step-ft", "1000", "-o", str(path)]) == 0
+    assert path.read_text().startswith("md_ft,")

@@ -187,6 +187,9 @@ def run_main(func: Callable[[], int]) -> int:
         msg = (f"drillsim: error: internal error, please report it (DRILLSIM_DEBUG=1 shows "
                f"where): {type(exc).__name__}: {exc}")
     finally:
+        from .timeseries import clear_protected
+
+        clear_protected()  # main() may run again in this process (tests, scripts)
         for sig, handler in old.items():
             signal.signal(sig, handler)
     print(" ".join(msg.split("\n")), file=sys.stderr)

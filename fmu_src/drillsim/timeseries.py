@@ -64,6 +64,11 @@ def protect_inputs(paths: Iterable[str | os.PathLike[str]]) -> None:
             continue
 
 
+def clear_protected() -> None:
+    """Forget the registered inputs (the end of one command in a process that runs more)."""
+    _PROTECTED.clear()
+
+
 def _kind(mode: int) -> str:
     for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
                        (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
