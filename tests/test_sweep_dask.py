@@ -346,3 +346,25 @@ def test_losing_the_scheduler_ends_the_sweep_with_rows_saved(
     assert all(line.startswith("drillsim: ") for line in lines), err  # no logged tracebacks
     assert "lost the scheduler" in lines[-1] and "finished rows saved in" in lines[-1]
     assert 1 <= len(_rows(out)) < 13
+
+
+def test_a_dask_executor_handed_in_is_watched_too(tmp_path: Path, scheduler: str) -> None:
+    """The studies pass ``Client.get_executor()``: the sweep uses its client (and its
+    lost-worker watch) and leaves the client open for the caller."""
+    from distributed import Client
+
+    from drillsim import sweep as sw
+
+    workers = start_workers(scheduler, 1, tmp_path, hide=None)
+    try:
+        _workers_joined(scheduler, 1)
+        spec = sw.make_spec("string1_step", "3000:3500:500", method="speed")
+        with Client(scheduler, timeout="10s") as client:
+            rows = sw.run_sweep(spec, executor=client.get_executor(pure=False),
+                                output=tmp_path / "s.csv")
+            assert client.status == "running"
+    finally:
+        for w in workers:
+            _stop(w)
+    assert [r["md_ft"] for r in rows] == [3000.0, 3500.0]
+    assert all(r["error"] == "" and r["dead_time_s"] > 0 for r in rows)

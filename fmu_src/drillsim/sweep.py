@@ -533,6 +533,10 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | N
     own = executor is None
     bar = None
     client = None
+    # a Dask executor that was handed in (the studies'): its client, watched for lost workers
+    given_client = getattr(executor, "_client", None) if executor is not None else None
+    if given_client is not None and hasattr(given_client, "nthreads"):
+        client, executor = given_client, None
 
     def finished(p: dict[str, float], row: dict[str, Any]) -> None:
         rows[_key(p, keys)] = row
@@ -551,10 +555,12 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | N
 
             bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="case",
                        desc="sweep", leave=False)
-        portable = PortableCase.of(spec.case) if todo and (client or executor) else None
+        portable = (PortableCase.of(spec.case)
+                    if todo and (client is not None or executor is not None) else None)
         tasks = [(p, (portable, spec.overrides(p), p, spec.step_options)) for p in todo]
         if client is not None:
-            _run_on_dask(client, tasks, finished, worker_timeout_s, f"--scheduler {scheduler}")
+            _run_on_dask(client, tasks, finished, worker_timeout_s,
+                         f"--scheduler {scheduler or client.scheduler.address}")
         elif todo and executor is None:  # in-process, serial
             for p in todo:
                 finished(p, run_point(spec.case, spec.overrides(p), p, spec.step_options))
@@ -580,7 +586,7 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | N
             bar.close()
         if own and executor is not None and isinstance(executor, ProcessPoolExecutor):
             executor.shutdown(wait=True, cancel_futures=True)
-        if client is not None:
+        if client is not None and client is not given_client:
             try:
                 client.close(timeout=CONNECT_TIMEOUT_S)
             except Exception:  # the scheduler may be gone already
