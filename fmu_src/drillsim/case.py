@@ -94,9 +94,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                               "in rpm between points; none: 0): part of a "
                                               "measured surface torque"),
     },
-    "damping": {
-        "rayleigh_alpha_per_s": Key(0.01, NUM, 0, 1e3, "α_c in C = α_c M + β_c K (thesis 0.01)"),
-        "rayleigh_beta_s": Key(0.01, NUM, 0, 10, "β_c in C = α_c M + β_c K (thesis 0.01)"),
+    "damping": {  # C = α_c M + β_c K; the presets are in DAMPING_MODELS
+        "model": Key("viscous", str, doc="damping preset: viscous (default: distributed "
+                     "viscous drag, α_c 0.085 1/s, β_c 1e-4 s; docs/analysis.md) or thesis "
+                     "(α_c = β_c = 0.01); rayleigh_* given explicitly win"),
+        "rayleigh_alpha_per_s": Key(None, NUM, 0, 1e3, "α_c in C = α_c M + β_c K (default: "
+                                    "from damping.model)"),
+        "rayleigh_beta_s": Key(None, NUM, 0, 10, "β_c in C = α_c M + β_c K (default: from "
+                               "damping.model)"),
     },
     "solver": {
         "dt_s": Key(0.001, NUM, 1e-6, 0.1, "Newmark time step", lo_open=True),
@@ -157,6 +162,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 OPTIONAL_SECTIONS = {"motor"}
+#: Damping presets (α_c [1/s], β_c [s]). ``viscous``: a distributed viscous torque per length
+#: proportional to the local inertia (ρJ·α_c·θ̇; telegraph equation, wave front still at
+#: √(G/ρ)), at the decay rate of Aarsnes & Shor (2018)'s field-validated torsional model, plus
+#: a small stiffness part that leaves every mode of a ≥ 8 ft mesh underdamped (causal).
+#: ``thesis``: the thesis's Rayleigh values.
+DAMPING_MODELS: dict[str, tuple[float, float]] = {"viscous": (0.085, 1.0e-4),
+                                                   "thesis": (0.01, 0.01)}
 
 
 def _check_value(key: Key, value: Any, source: str, where: str) -> Any:
@@ -250,6 +262,14 @@ def parse_case(raw: dict[str, Any], source: str = "<inline>", folder: Path | Non
         extra = "rows" if "rows" in sched else "columns"
         raise DrillsimError(f"schedule.file and schedule.{extra} together: give the set points "
                             "either in the CSV or inline, not both", source, "schedule.file")
+    damping = values["damping"]
+    if damping["model"] not in DAMPING_MODELS:
+        raise DrillsimError(f"unknown damping model {damping['model']!r}; use one of "
+                            f"{', '.join(DAMPING_MODELS)}", source, "damping.model")
+    for name, preset in zip(("rayleigh_alpha_per_s", "rayleigh_beta_s"),
+                            DAMPING_MODELS[damping["model"]], strict=True):
+        if damping[name] is None:
+            damping[name] = preset
     if values["friction"]["static_to_kinetic_ratio"] < 1.0:
         raise DrillsimError("must be >= 1", source, "friction.static_to_kinetic_ratio")
     return Case(values=values, source=source, folder=folder,
@@ -419,7 +439,9 @@ def check_budget(case: Case, plan: RunPlan, force: bool) -> None:
     if force or case.value("solver", "allow_long_run"):
         return
     if plan.node_steps > MAX_NODE_STEPS or plan.rows > MAX_ROWS:
+        keys = ("solver.end_time_s, string.element_length_ft, solver.dt_s"
+                if plan.node_steps > MAX_NODE_STEPS else
+                "solver.end_time_s, solver.output_interval_s")
         raise DrillsimError(f"this run is over the budget ({MAX_NODE_STEPS:.0e} node-steps, "
                             f"{MAX_ROWS:,} rows): {plan.cost_text()}; give --force or set "
-                            "solver.allow_long_run = true to go on", case.source,
-                            "solver.end_time_s")
+                            "solver.allow_long_run = true to go on", case.source, keys)
