@@ -75,9 +75,12 @@ def engine_row(name: str, case, window_s: float, lib: ctypes.CDLL) -> dict[str, 
     inner = sim.step
     clock = {"wall": 0.0, "on": False}
 
+    last: list[tuple] = []
+
     def timed(*args, **kwargs):
         if not clock["on"]:
             return inner(*args, **kwargs)
+        last[:] = [args[:3]]
         start = time.perf_counter()
         try:
             return inner(*args, **kwargs)
@@ -98,12 +101,25 @@ def engine_row(name: str, case, window_s: float, lib: ctypes.CDLL) -> dict[str, 
     steps = d1["steps"] - d0["steps"]
     iters = d1["iterations"] - d0["iterations"]
     ns = clock["wall"] / steps / sim.n * 1e9
+    # the engine alone: the last inputs held, 0.5 s (500 internal steps at 1 ms) per call
+    held_s = min(window_s, 5.0)
+    d0 = sim.diagnostics()
+    start = time.perf_counter()
+    for _ in range(round(held_s / 0.5)):
+        inner(*last[0], 0.5)
+    held_wall = time.perf_counter() - start
+    d1 = sim.diagnostics()
+    held_steps = d1["steps"] - d0["steps"]
+    held_iters = (d1["iterations"] - d0["iterations"]) / held_steps
+    held_ns = held_wall / held_steps / sim.n * 1e9
     plain = plain_ns_per_node_step(lib, sim, sim.static_hook_load_n, 0.0)
     per_iter = ns / (iters / steps)
     return {"case": name, "nodes": sim.n, "dt_s": sim.dt, "steps": steps,
             "iterations_per_step": iters / steps, "engine_ns_per_node_step": ns,
-            "engine_ns_per_node_iteration": per_iter, "plain_ns_per_node_step": plain,
-            "ratio_per_iteration": per_iter / plain}
+            "engine_ns_per_node_iteration": per_iter, "held_iterations_per_step": held_iters,
+            "held_ns_per_node_iteration": held_ns / held_iters,
+            "plain_ns_per_node_step": plain, "ratio_per_iteration": per_iter / plain,
+            "held_ratio_per_iteration": held_ns / held_iters / plain}
 
 
 def rows(window_s: float) -> list[dict[str, float]]:
@@ -128,12 +144,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--window", type=float, default=20.0, help="timed window at the end [s]")
     args = ap.parse_args()
-    print(f"{'case':<32}{'nodes':>6}{'iter/step':>10}{'ns/node/step':>14}"
-          f"{'ns/node/iter':>14}{'plain':>8}{'ratio':>7}")
+    print("closed loop: time in Simulation.step per control interval (ctypes call included);")
+    print("held: the engine alone, the last inputs held over 0.5 s calls; ns per node;")
+    print("ratio: engine ns per node per active-set iteration / plain step ns per node")
+    print(f"{'case':<32}{'nodes':>6}{'iter/step':>10}{'ns/step':>9}{'ns/iter':>9}"
+          f"{'held it/st':>11}{'held ns/it':>11}{'plain':>7}{'ratio':>7}{'held':>6}")
     for r in rows(args.window):
         print(f"{r['case']:<32}{r['nodes']:>6.0f}{r['iterations_per_step']:>10.2f}"
-              f"{r['engine_ns_per_node_step']:>14.1f}{r['engine_ns_per_node_iteration']:>14.1f}"
-              f"{r['plain_ns_per_node_step']:>8.1f}{r['ratio_per_iteration']:>7.2f}")
+              f"{r['engine_ns_per_node_step']:>9.1f}{r['engine_ns_per_node_iteration']:>9.1f}"
+              f"{r['held_iterations_per_step']:>11.2f}{r['held_ns_per_node_iteration']:>11.1f}"
+              f"{r['plain_ns_per_node_step']:>7.1f}{r['ratio_per_iteration']:>7.2f}"
+              f"{r['held_ratio_per_iteration']:>6.2f}")
 
 
 if __name__ == "__main__":
