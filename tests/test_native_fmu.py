@@ -441,6 +441,40 @@ def test_lumped_plant_in_fmpy_gives_the_lumped_simulators_outputs(tmp_path):
     assert res["top_drive_speed"][-1] > 0.5
 
 
+def test_mwd_period_change_restarts_the_telemetry_at_that_time(plant, tmp_path):
+    """mwd_update_period 20 s -> 1 s at t = 3 s (latency 5 s): the report holds until the
+    sample taken at 3 s arrives at 8 s, then follows the new grid 3 + k s, 5 s late."""
+    slave, vr = _slave(plant, tmp_path)
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([vr["mwd_latency"]], [5.0])
+    slave.exitInitializationMode()
+    static = slave.getReal([vr["static_hook_load"]])[0]
+    slave.setReal([vr["hook_load"], vr["top_drive_torque"]], [0.98 * static, 9000.0])
+    tf, mwd = vr["tool_face"], vr["tool_face_mwd"]
+    h = 0.05
+    true_at: dict[int, float] = {}
+    reported: dict[int, float] = {}
+    for k in range(200):  # 10 s
+        t = round(k * h, 9)
+        if k == 60:  # t = 3 s
+            held = slave.getReal([mwd])[0]
+            slave.setReal([vr["mwd_update_period"]], [1.0])
+            assert slave.getReal([mwd])[0] == held
+        slave.doStep(t, h)
+        true_at[k + 1] = slave.getReal([tf])[0]
+        reported[k + 1] = slave.getReal([mwd])[0]
+    assert true_at[60 + 20] != true_at[60]  # the tool face turns
+    # from 3 s to just before 8 s: the value reported before the change
+    assert all(reported[j] == held for j in range(61, 160))
+    # at 8 s the sample of 3 s, at 9 s the sample of 4 s (both on communication points)
+    assert reported[160] == true_at[60]
+    assert reported[180] == true_at[80]
+    slave.terminate()
+    slave.freeInstance()
+
+
 # --------------------------------------------------------------------------- C host
 
 

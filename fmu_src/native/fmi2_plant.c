@@ -645,6 +645,12 @@ static fmi2Status set_parameter(plant *p, int k, double v)
             /* restart the telemetry now: the reported value holds until a new sample */
             double reported = p->out[PLANT_OUT_TOOL_FACE_MWD];
             ds_mwd *mwd = new_mwd(p, reported, why, sizeof why);
+            /* sample 0 is the tool face now, at the change (seen a latency later) */
+            if (mwd != NULL && ds_mwd_step(mwd, 0.0, p->out[PLANT_OUT_TOOL_FACE], &reported,
+                                           why, sizeof why) != DS_OK) {
+                ds_mwd_free(mwd);
+                mwd = NULL;
+            }
             if (mwd == NULL) {
                 p->par[k] = old;
                 plant_log(p, fmi2Error, "fmi2SetReal: parameter %s = %.17g: %s", PAR_NAMES[k],
@@ -654,6 +660,7 @@ static fmi2Status set_parameter(plant *p, int k, double v)
             ds_mwd_free(p->mwd);
             p->mwd = mwd;
             p->mwd_origin = p->time;
+            p->out[PLANT_OUT_TOOL_FACE_MWD] = reported;
         }
         return fmi2OK;
     }
