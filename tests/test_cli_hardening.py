@@ -257,7 +257,7 @@ def _start(args: list[str], cwd: Path) -> subprocess.Popen:
 def test_sigterm_is_handled_like_ctrl_c(tmp_path: Path, sig: int, code: int, word: str) -> None:
     out = tmp_path / "x.csv"
     out.write_text("time_s\n0\n")
-    proc = _start(["run", "appalachia", "--end-time", "600", "-o", str(out), "--quiet"],
+    proc = _start(["run", "appalachia", "--end-time", "3600", "-o", str(out), "--quiet"],
                   tmp_path)
     time.sleep(3.0)
     assert proc.poll() is None

@@ -55,8 +55,8 @@ def test_ctrl_c_during_run_leaves_no_partial_csv(tmp_path: Path, previous: bool)
         out.write_text("time_s,hook_load_lbf\n0,1\n", encoding="utf-8")
     before = out.read_bytes() if previous else None
     started = time.monotonic()
-    # 600 s of the Appalachia case: far longer than the 3 s the test waits (imports + run)
-    proc = _start(["run", "appalachia", "--end-time", "600", "-o", str(out), "--quiet"],
+    # an hour of the Appalachia case: far longer than the 3 s the test waits (imports + run)
+    proc = _start(["run", "appalachia", "--end-time", "3600", "-o", str(out), "--quiet"],
                   tmp_path)
     _, err = _interrupt_when(proc, lambda: time.monotonic() - started > 3.0)
     assert proc.returncode == 130
