@@ -510,7 +510,11 @@ def build_description(model: str, source_files: Iterable[str]) -> bytes:
         "description": "C11, libm; compile every source file into one shared library "
                        "exporting the fmi2* functions"})
     fs = ET.SubElement(cfg, "SourceFileSet", {
-        "language": "C11", "compilerOptions": "-ffp-contract=off -fvisibility=hidden"})
+        "language": "C11",
+        # gcc/clang options: no FMA contraction (results as the Python face's); export only
+        # the fmi2* functions (the prelude hides the engine's API; without both the library
+        # still works and also exports the engine's ds_* functions)
+        "compilerOptions": f"-ffp-contract=off -fvisibility=hidden -include {PRELUDE}"})
     for name in source_files:
         ET.SubElement(fs, "SourceFile", {"name": name})
     ET.SubElement(cfg, "IncludeDirectory", {"name": "."})
