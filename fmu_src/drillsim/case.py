@@ -309,9 +309,10 @@ def schema_markdown() -> str:
 #: internal steps, and output rows (each held in memory until the CSV is written).
 MAX_NODE_STEPS = 2e9
 MAX_ROWS = 1_000_000
-#: Throughput used for the time estimate [node-steps per second]: the low end measured on a
-#: 2-core machine (13e6 for a 276-node string off bottom, 9.6e6 for 60,001 nodes).
-NODE_STEPS_PER_S = 5e6
+#: Throughput used for the time estimate [node-steps per second], below what the C engine
+#: measured on a 2-core machine (13e6 for Appalachia's 276 nodes, 27e6 for 60,001 nodes), so
+#: the estimate errs long.
+NODE_STEPS_PER_S = 1e7
 #: Memory per output row [bytes]: a dict of 21 floats measured 880 bytes (tracemalloc).
 ROW_BYTES = 1000
 #: A bit deeper than the last survey station by more than this [ft] needs extrapolation.
