@@ -214,6 +214,51 @@ def test_shared_library_needs_only_libc_and_exports_only_fmi2(plant, tmp_path):
     assert libs <= {"libc.so.6", "libm.so.6"}, libs
 
 
+def macho_exports(data: bytes) -> list[str]:
+    """Exported symbol names of a 64-bit Mach-O library, from its export trie
+    (LC_DYLD_INFO_ONLY or LC_DYLD_EXPORTS_TRIE)."""
+    ncmds = struct.unpack_from("<I", data, 16)[0]
+    pos, trie = 32, None
+    for _ in range(ncmds):
+        cmd, size = struct.unpack_from("<II", data, pos)
+        if cmd == 0x80000022:  # LC_DYLD_INFO_ONLY: export_off, export_size at +40
+            off, n = struct.unpack_from("<II", data, pos + 40)
+            trie = data[off:off + n]
+        elif cmd == 0x80000033:  # LC_DYLD_EXPORTS_TRIE: dataoff, datasize
+            off, n = struct.unpack_from("<II", data, pos + 8)
+            trie = data[off:off + n]
+        pos += size
+    assert trie is not None, "no export trie"
+
+    def uleb(i: int) -> tuple[int, int]:
+        value = shift = 0
+        while True:
+            b = trie[i]
+            i += 1
+            value |= (b & 0x7F) << shift
+            shift += 7
+            if b < 0x80:
+                return value, i
+
+    names: list[str] = []
+
+    def walk(node: int, prefix: bytes) -> None:
+        terminal, i = uleb(node)
+        if terminal:
+            names.append(prefix.decode())
+        i += terminal
+        count = trie[i]
+        i += 1
+        for _ in range(count):
+            end = trie.index(b"\0", i)
+            edge = trie[i:end]
+            child, i = uleb(end + 1)
+            walk(child, prefix + edge)
+
+    walk(0, b"")
+    return names
+
+
 def test_cross_compiled_binaries_for_windows_and_macos(tmp_path):
     out = native_fmu.export_fmu(LOOP_CASE, tmp_path / "All.fmu")
     with zipfile.ZipFile(out) as zf:
@@ -222,6 +267,10 @@ def test_cross_compiled_binaries_for_windows_and_macos(tmp_path):
         assert "binaries/linux64/DrillString.so" in zf.namelist()
     assert dll[:2] == b"MZ"
     assert struct.unpack("<I", dylib[:4])[0] == 0xFEEDFACF  # 64-bit Mach-O
+    linker = {"__mh_dylib_header", "___dso_handle"}  # the linker's own, in every dylib
+    exports = [n for n in macho_exports(dylib) if n not in linker]
+    assert exports and all(n.startswith("_fmi2") for n in exports), exports
+    assert "_fmi2DoStep" in exports
     objdump = shutil.which("objdump")
     if objdump:
         (tmp_path / "x.dll").write_bytes(dll)
