@@ -442,3 +442,39 @@ def test_inputs_are_protected_per_command_only(tmp_path: Path, capsys) -> None:
     assert path.read_bytes() == before
     assert main(["survey", "vertical", "--step-ft", "1000", "-o", str(path)]) == 0
     assert path.read_text().startswith("md_ft,")
+
+
+def _processes_naming(text: str) -> list[int]:
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if text in (entry / "cmdline").read_bytes().decode(errors="replace"):
+                    pids.append(int(entry.name))
+            except OSError:
+                continue
+    return pids
+
+
+def test_sigterm_during_a_process_pool_sweep(tmp_path: Path) -> None:
+    """SIGTERM to a sweep on local worker processes: exit 143 at once, the finished rows
+    kept whole, no temporary, no worker process left behind."""
+    out = tmp_path / "sigterm_sweep.csv"
+    proc = _start(["sweep", "string1_step", "--md-ft", "2000:5000:250", "--method", "speed",
+                   "--workers", "2", "-o", str(out), "--quiet"], tmp_path)
+    t_end = time.monotonic() + 120
+    while not out.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < t_end
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    began = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - began < 20
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == "drillsim: terminated (SIGTERM)"
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("md_ft,") and 2 <= len(lines) < 14
+    assert _tmp_leftovers(tmp_path) == []
+    time.sleep(1.0)
+    assert _processes_naming(str(out)) == []
