@@ -478,3 +478,19 @@ def test_sigterm_during_a_process_pool_sweep(tmp_path: Path) -> None:
     assert _tmp_leftovers(tmp_path) == []
     time.sleep(1.0)
     assert _processes_naming(str(out)) == []
+
+
+def test_standard_output_that_cannot_be_written_is_one_line(tmp_path: Path) -> None:
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run([sys.executable, "-m", "drillsim.cli", "survey", "vertical",
+                               "--step-ft", "1"], cwd=tmp_path, env=_env(), stdout=full,
+                              stderr=subprocess.PIPE, text=True, timeout=60)
+    one_line_error(proc, "standard output", "No space left on device")
+    reader = subprocess.Popen(["head", "-c", "10"], stdin=subprocess.PIPE,
+                              stdout=subprocess.DEVNULL)
+    proc = subprocess.run([sys.executable, "-m", "drillsim.cli", "survey", "vertical",
+                           "--step-ft", "0.1"], cwd=tmp_path, env=_env(), stdout=reader.stdin,
+                          stderr=subprocess.PIPE, text=True, timeout=60)
+    reader.stdin.close()
+    reader.wait(timeout=30)
+    one_line_error(proc, "standard output", "Broken pipe")

@@ -50,7 +50,15 @@ def _cmd_survey(args: argparse.Namespace) -> int:
         atomic_write(Path(args.output), lambda tmp: write_survey_csv(rows, tmp))
         print(f"wrote {len(rows)} rows to {args.output}")
     else:
-        write_survey_csv(rows, sys.stdout)
+        try:
+            write_survey_csv(rows, sys.stdout)
+            sys.stdout.flush()
+        except OSError as exc:  # a closed pipe (| head) or a full device
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no 2nd error
+            raise DrillsimError(f"cannot write the table ({exc.strerror})",
+                                "standard output") from None
     return 0
 
 
