@@ -167,6 +167,12 @@ def run_main(func: Callable[[], int]) -> int:
         return int(func())
     except (DrillsimError, SimulationError) as exc:
         msg = f"drillsim: error: {exc}"
+    except BrokenPipeError:  # the reader of our standard output went away
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        msg = "drillsim: error: standard output: Broken pipe (its reader closed it)"
     except OSError as exc:
         msg = f"drillsim: error: {_os_error_line(exc)}"
     except MemoryError:
