@@ -11,9 +11,15 @@ the block still; with ``wob_lbf`` the hook is slacked off by that much instead):
 
 Thresholds (the exact rules, also in ``docs/analysis.md``), with f = ``START_FRACTION`` = 2 %:
 
-1. *The top drive starts to turn* at ``t_start``, the first time its speed exceeds
-   f·N (2 % of the commanded step; 1.2 rpm for 60 rpm), interpolated between samples.
-2. *Initial value* y₀: the response at ``t_start`` (mean of the samples up to ``t_start``).
+1. *The top drive starts to turn* at ``t_start``: the first time *after the set-point change*
+   that its speed departs from its mean over the ``window_s`` before the change by more than
+   f·N (2 % of the commanded step; 1.2 rpm for 60 rpm), interpolated between samples. Wiggles
+   while the motor starts up, before the change, cannot trigger it. The dead time is reported
+   from this instant (``dead_time_s``) and from the set-point change itself
+   (``setpoint_dead_time_s``, what a controller that sends the set point sees).
+2. *Initial value* y₀: the mean of the response over the last ``window_s`` before
+   ``t_start`` only (a start-up transient earlier in the record must not bias it);
+   ``initial_settled`` reports whether its standard deviation there is below 2 % of the change.
    *Final value* y_f: the mean over the last ``window_s`` of the record. The position run
    is extended (up to ``max_hold_s`` after the move) until the housing is *still*: its angle
    spans less than 0.5 % of its change (or 0.5°) over that window — friction then holds the
@@ -32,6 +38,11 @@ Thresholds (the exact rules, also in ``docs/analysis.md``), with f = ``START_FRA
    ``time_constant_s = (t_63 − t_onset)/(1 − ln(1/(1 − f)))`` and
    ``dead_time_s = t_63 − t_start − time_constant_s`` (clipped at 0). This recovers T_d and τ
    of an exact FOPDT response, where the raw values are off by 2 % of τ.
+
+A test is *invalid* (T_d and τ NaN, ``valid`` False, the reason in ``invalid_reason``) when
+the bit was asked to be on bottom (``wob_lbf``) but left it, when the mud motor stalled (rotor
+speed below 5 % of its no-load speed) after the set-point change, or when the response had not
+settled before the change.
 
 The analytical estimate (thesis Eq. 57): τ_a = (SDT/ω_TD)·L/(G·J_pipe), SDT = surface torque
 − motor torque, both the mean over the last ``window_s`` of the speed run (rotating steadily
@@ -68,7 +79,8 @@ __all__ = [
     "FopdtFit", "Identification", "StepRecord", "StepTestResult", "METHODS", "ONSET_LAG",
     "RISE_FRACTION", "START_FRACTION", "analytical_time_constant", "first_crossing",
     "fit_fopdt", "foh_coefficients", "fopdt_response", "identify_response",
-    "pipe_polar_moment", "plot_step_test", "record_step", "step_test", "turn_on_time",
+    "STALL_FRACTION", "pipe_polar_moment", "plot_step_test", "record_step", "record_validity",
+    "step_test", "turn_on_time",
 ]
 
 
@@ -91,6 +103,7 @@ class Identification:
     raw_dead_time_s: float
     raw_time_constant_s: float
     moved: bool = True
+    initial_settled: bool = True
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -117,22 +130,34 @@ def first_crossing(t: np.ndarray, z: np.ndarray, level: float, after: float = -m
 
 
 def turn_on_time(t: np.ndarray, speed: np.ndarray, commanded: float,
-                 fraction: float = START_FRACTION) -> float:
-    """When the top drive starts to turn: first time |speed| > fraction·|commanded|."""
+                 fraction: float = START_FRACTION, *, after: float = -math.inf,
+                 baseline_window_s: float = 0.0) -> float:
+    """When the top drive starts to turn: the first time at or after ``after`` (the set-point
+    change) that |speed − baseline| > fraction·|commanded|; the baseline is the mean speed over
+    the ``baseline_window_s`` before ``after`` (0 when no window or nothing before it)."""
     if commanded == 0:
         raise DrillsimError("the commanded speed step must not be 0", where="rpm")
-    return first_crossing(t, np.abs(speed) / abs(commanded), fraction)
+    t = np.asarray(t, dtype=float)
+    speed = np.asarray(speed, dtype=float)
+    base = 0.0
+    if baseline_window_s > 0 and math.isfinite(after):
+        pre = (t < after) & (t >= after - baseline_window_s)
+        if np.any(pre):
+            base = float(np.mean(speed[pre]))
+    return first_crossing(t, np.abs(speed - base) / abs(commanded), fraction, after=after)
 
 
 def identify_response(t: np.ndarray, y: np.ndarray, start_time_s: float, *,
                       window_s: float = 5.0, final: float | None = None,
                       min_change: float = 0.0, start_fraction: float = START_FRACTION,
-                      settle_tolerance: float = 0.02) -> Identification:
+                      settle_tolerance: float = 0.02, initial_window_s: float | None = None
+                      ) -> Identification:
     """T_d and τ of response ``y(t)`` to an input that starts at ``start_time_s``.
 
     See the module docstring for the thresholds. ``final`` overrides the final value (else
-    the mean over the last ``window_s``). When |change| ≤ ``min_change`` the response did not
-    move: T_d and τ are NaN and ``moved`` is False.
+    the mean over the last ``window_s``). The initial value is the mean over the
+    ``initial_window_s`` (default ``window_s``) before ``start_time_s`` only. When |change| ≤
+    ``min_change`` the response did not move: T_d and τ are NaN and ``moved`` is False.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -145,7 +170,8 @@ def identify_response(t: np.ndarray, y: np.ndarray, start_time_s: float, *,
     if not (t[0] <= start_time_s < t[-1]):
         raise DrillsimError(f"start time {start_time_s} outside the record "
                             f"[{t[0]}, {t[-1]}]", where="identify_response")
-    before = t <= start_time_s
+    pre_s = window_s if initial_window_s is None else initial_window_s
+    before = (t <= start_time_s) & (t >= start_time_s - pre_s)
     y0 = float(np.mean(y[before])) if np.any(before) else float(y[0])
     tail = t >= t[-1] - window_s
     yf = float(np.mean(y[tail])) if final is None else float(final)
@@ -156,10 +182,11 @@ def identify_response(t: np.ndarray, y: np.ndarray, start_time_s: float, *,
                               moved=False)
     z = (y - y0) / change
     settled = bool(np.std(z[tail]) <= settle_tolerance)
+    initial_settled = bool(np.std(z[before]) <= settle_tolerance) if np.any(before) else True
     t63 = first_crossing(t, z, RISE_FRACTION, after=start_time_s)
     if math.isnan(t63):
         return Identification(nan, nan, start_time_s, nan, nan, y0, yf, change, settled, nan,
-                              nan, moved=False)
+                              nan, moved=False, initial_settled=initial_settled)
     # last upward crossing of the onset level in [start, t63]
     i63 = int(np.searchsorted(t, t63))
     seg = slice(int(np.searchsorted(t, start_time_s)), i63 + 1)
@@ -176,7 +203,7 @@ def identify_response(t: np.ndarray, y: np.ndarray, start_time_s: float, *,
     tau = raw_tau / (1.0 - lag)
     td = max(0.0, t63 - start_time_s - tau)
     return Identification(td, tau, float(start_time_s), onset, t63, y0, yf, change, settled,
-                          raw_td, raw_tau)
+                          raw_td, raw_tau, initial_settled=initial_settled)
 
 
 # =========================================================================== FOPDT
@@ -341,12 +368,18 @@ class StepRecord:
     move_end_s: float = math.nan
     wall_s: float = 0.0
     steps: int = 0
+    #: rotor speed relative to the housing [rad/s] and bit-on-bottom flag (1/0) per sample
+    motor_speed_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    contact: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: the motor's no-load speed at the test's flow [rad/s] (0: no motor or no flow)
+    motor_no_load_rad_s: float = 0.0
 
 
 def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s: float = 1.0,
                 move_deg: float = 360.0, rotate_s: float = 30.0, hold_s: float = 20.0,
                 max_hold_s: float = 120.0, window_s: float = 5.0, flow_gpm: float = 0.0,
-                wob_lbf: float | None = None, plant: Any = None) -> StepRecord:
+                wob_lbf: float | None = None, plant: Any = None,
+                wob_control_s: float | None = None) -> StepRecord:
     """Simulate one experiment (see the module docstring); returns the recorded signals.
 
     speed: the set point steps to ``rpm`` at ``start_s`` and holds for ``rotate_s``.
@@ -354,6 +387,11 @@ def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s
     record then runs ``hold_s`` and is extended by ``window_s`` at a time (to ``max_hold_s``)
     until the housing is still. ``wob_lbf``: slack off the hook by that much (constant hook
     load = static hook load − WOB) instead of holding the block; needs the bit on bottom.
+    ``wob_control_s``: hold ``wob_lbf`` with an auto-driller in WOB mode instead of a fixed
+    hook load: the block-speed set point of the case's hoist PI integrates the WOB error,
+    dv_set/dt = (WOB_target − WOB)/(B·T_w), B the bit's dWOB/dROP at the motor's no-load speed
+    (``slide_test.bit_damper_n_s_per_m``), T_w = ``wob_control_s`` (the loop's time constant on
+    bottom). Needs the bit on bottom and a motor with flow.
     ``plant``: a callable ``plant(case)`` giving the simulation to test instead of the FE
     ``Simulation`` (duck-typed: ``step``, ``outputs``, ``ut``/``vt``, ``sc``,
     ``static_hook_load_n``, e.g. ``drillsim.lumped.LumpedSimulation``); same controllers.
@@ -379,11 +417,21 @@ def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s
                                 "string.bit_depth_ft, or leave hole depth unset)",
                                 case.source, "well.hole_depth_ft")
         hook_fixed = sim.static_hook_load_n - wob_lbf * LBF
+    wob_gain = 0.0  # auto-driller: d(v_set)/dt per N of WOB error [m/s² per N]
+    if wob_lbf is not None and wob_control_s is not None:
+        from .slide_test import bit_damper_n_s_per_m
+
+        wob_gain = 1.0 / (bit_damper_n_s_per_m(loop, flow) * wob_control_s)
+        hook_fixed = None
+        loop.hoist.preset_output(sim.static_hook_load_n - wob_lbf * LBF)
+    v_set = 0.0
+    motor = loop.sim.model.motor
+    no_load = motor.speed_per_flow * flow if (motor is not None and flow > 0) else 0.0
     move_end = start_s + move_deg / (6.0 * abs(rpm)) if method == "position" else math.inf
     end = start_s + (rotate_s if method == "speed" else move_end - start_s + hold_s)
     hard_end = end if method == "speed" else move_end + max_hold_s
     cols: dict[str, list[float]] = {k: [] for k in (
-        "t", "sp", "w", "a", "ha", "hs", "st", "mt", "wob")}
+        "t", "sp", "w", "a", "ha", "hs", "st", "mt", "wob", "ms", "ct")}
 
     def sample(tt: float, sp: float, out: dict[str, float]) -> None:
         cols["t"].append(tt)
@@ -395,6 +443,8 @@ def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s
         cols["st"].append(out["surface_torque"])
         cols["mt"].append(float(sim.sc[kn.S_MOTOR_TORQUE]) if flow > 0 else 0.0)
         cols["wob"].append(out["wob"])
+        cols["ms"].append(float(sim.sc[kn.S_MOTOR_SPEED]) if flow > 0 else 0.0)
+        cols["ct"].append(float(sim.sc[kn.S_CONTACT]))
 
     out = sim.outputs()
     sample(0.0, 0.0, out)
@@ -408,7 +458,9 @@ def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s
             end = min(hard_end, end + window_s)
         sp = omega if start_s - 1e-9 <= t < move_end - 1e-9 else 0.0
         if hook_fixed is None:
-            hook = loop.hoist.step(0.0, out["block_velocity"], h)
+            if wob_gain > 0:
+                v_set += h * wob_gain * (wob_lbf * LBF - out["wob"])
+            hook = loop.hoist.step(v_set, out["block_velocity"], h)
         else:
             hook = hook_fixed
         torque = loop.top_drive.step(sp, out["top_drive_speed"], h)
@@ -421,7 +473,9 @@ def record_step(case: Case, method: str = "speed", rpm: float = 60.0, *, start_s
                       top_drive_speed_rad_s=arr["w"], top_drive_angle_rad=arr["a"],
                       housing_angle_rad=arr["ha"], housing_speed_rad_s=arr["hs"],
                       surface_torque_nm=arr["st"], motor_torque_nm=arr["mt"], wob_n=arr["wob"],
-                      step_time_s=start_s, move_end_s=move_end, wall_s=wall, steps=k)
+                      step_time_s=start_s, move_end_s=move_end, wall_s=wall, steps=k,
+                      motor_speed_rad_s=arr["ms"], contact=arr["ct"],
+                      motor_no_load_rad_s=no_load)
 
 
 def _still(cols: dict[str, list[float]], window_s: float) -> bool:
@@ -432,6 +486,26 @@ def _still(cols: dict[str, list[float]], window_s: float) -> bool:
     change = abs(ha[-1] - ha[0])
     span = float(np.ptp(ha[tail]))
     return span <= max(0.005 * change, 0.5 * DEG)
+
+
+STALL_FRACTION = 0.05  #: a motor below 5 % of its no-load speed counts as stalled
+
+
+def record_validity(rec: StepRecord, from_s: float, on_bottom: bool) -> str:
+    """Why a record cannot give T_d and τ after ``from_s`` ('' when it can): the bit left the
+    bottom though ``on_bottom`` was asked for, or the mud motor stalled."""
+    after = rec.time_s >= from_s
+    if on_bottom and rec.contact.size and np.any(rec.contact[after] < 0.5):
+        t_off = float(rec.time_s[after][np.argmax(rec.contact[after] < 0.5)])
+        return f"the bit left the bottom at t = {t_off:.1f} s (an off-bottom test)"
+    if rec.motor_no_load_rad_s > 0 and rec.motor_speed_rad_s.size:
+        slow = rec.motor_speed_rad_s[after] < STALL_FRACTION * rec.motor_no_load_rad_s
+        if np.any(slow):
+            t_stall = float(rec.time_s[after][np.argmax(slow)])
+            wob = float(np.max(rec.wob_n[after])) / LBF
+            return (f"the mud motor stalled at t = {t_stall:.1f} s (WOB up to {wob:,.0f} lbf): "
+                    "the test measured a stalled motor")
+    return ""
 
 
 # =========================================================================== step test
@@ -466,6 +540,10 @@ class StepTestResult:
     speed_record: StepRecord
     position_record: StepRecord | None = None
     notes: list[str] = field(default_factory=list)
+    valid: bool = True
+    invalid_reason: str = ""
+    #: T_d timed from the set-point change rather than from top-drive motion [s]
+    setpoint_dead_time_s: float = math.nan
 
     @property
     def record(self) -> StepRecord:
@@ -480,6 +558,9 @@ class StepTestResult:
             "time_constant_s": self.time_constant_s,
             "analytical_time_constant_s": self.analytical_time_constant_s,
             "method": self.method,
+            "valid": self.valid,
+            "invalid_reason": self.invalid_reason,
+            "setpoint_dead_time_s": self.setpoint_dead_time_s,
             "rpm": self.rpm,
             "raw_dead_time_s": self.identification.raw_dead_time_s,
             "raw_time_constant_s": self.identification.raw_time_constant_s,
@@ -513,8 +594,8 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
               move_deg: float | None = None, start_s: float | None = None,
               rotate_s: float = 30.0, hold_s: float = 20.0, max_hold_s: float = 120.0,
               window_s: float = 5.0, speed_window_s: float = 10.0, flow_gpm: float = 0.0,
-              wob_lbf: float | None = None, fit: bool = True, plant: Any = None
-              ) -> StepTestResult:
+              wob_lbf: float | None = None, fit: bool = True, plant: Any = None,
+              wob_control_s: float | None = None) -> StepTestResult:
     """Measure T_d and τ of a case (see the module docstring for every rule).
 
     The speed run always comes first: it gives the string delta torque (analytical τ), the
@@ -543,15 +624,23 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
     length = model.string_length_m
 
     speed = record_step(case, "speed", rpm, start_s=start, rotate_s=rotate_s,
-                        flow_gpm=flow_gpm, wob_lbf=wob_lbf, plant=plant)
+                        flow_gpm=flow_gpm, wob_lbf=wob_lbf, plant=plant,
+                        wob_control_s=wob_control_s)
     omega_cmd = rpm * RPM
-    t_on = turn_on_time(speed.time_s, speed.top_drive_speed_rad_s, omega_cmd)
+    t_on = turn_on_time(speed.time_s, speed.top_drive_speed_rad_s, omega_cmd, after=start,
+                        baseline_window_s=window_s)
     ident_speed = identify_response(speed.time_s, speed.housing_speed_rad_s, t_on,
-                                    window_s=speed_window_s, min_change=START_FRACTION * omega_cmd)
+                                    window_s=speed_window_s, min_change=START_FRACTION * omega_cmd,
+                                    initial_window_s=window_s)
+    on_bottom = wob_lbf is not None
+    speed_invalid = record_validity(speed, start, on_bottom)
     omega_td = _tail_mean(speed, speed.top_drive_speed_rad_s, speed_window_s)
     sdt = (_tail_mean(speed, speed.surface_torque_nm, speed_window_s)
            - _tail_mean(speed, speed.motor_torque_nm, speed_window_s))
     tau_a = analytical_time_constant(sdt, omega_td, length, g_mod, polar)
+    if speed_invalid:
+        notes.append(f"speed run: {speed_invalid}; no string delta torque")
+        tau_a = math.nan
     twist = _tail_mean(speed, speed.top_drive_angle_rad - speed.housing_angle_rad,
                        speed_window_s)
     if not ident_speed.settled:
@@ -559,7 +648,8 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
         spread = float(np.std(speed.housing_speed_rad_s[tail])) / RPM
         notes.append(f"housing speed still oscillating at the end of the speed run "
                      f"(std {spread:.1f} rpm over the last {speed_window_s:g} s)")
-    wob = float(np.mean(speed.wob_n[speed.time_s <= t_on])) if wob_lbf is not None else 0.0
+    pre = (speed.time_s <= start) & (speed.time_s >= start - window_s)
+    wob = float(np.mean(speed.wob_n[pre])) if wob_lbf is not None else 0.0
 
     position = None
     if method == "speed":
@@ -572,11 +662,14 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
             (max(twist, 0.0) / DEG + 360.0) / 360.0 - 1e-9)
         position = record_step(case, "position", rpm, start_s=start, move_deg=move,
                                hold_s=hold_s, max_hold_s=max_hold_s, window_s=window_s,
-                               flow_gpm=flow_gpm, wob_lbf=wob_lbf, plant=plant)
+                               flow_gpm=flow_gpm, wob_lbf=wob_lbf, plant=plant,
+                               wob_control_s=wob_control_s)
         rec = position
-        t_on_p = turn_on_time(position.time_s, position.top_drive_speed_rad_s, omega_cmd)
-        ident = identify_response(position.time_s, position.housing_angle_rad, t_on_p,
-                                  window_s=window_s, min_change=max(0.005 * move, 0.5) * DEG)
+        t_on = turn_on_time(position.time_s, position.top_drive_speed_rad_s, omega_cmd,
+                            after=start, baseline_window_s=window_s)
+        ident = identify_response(position.time_s, position.housing_angle_rad, t_on,
+                                  window_s=window_s, min_change=max(0.005 * move, 0.5) * DEG,
+                                  initial_window_s=window_s)
         u, y = position.top_drive_angle_rad, position.housing_angle_rad
         if not _still({"t": list(position.time_s), "ha": list(position.housing_angle_rad)},
                       window_s):
@@ -584,8 +677,15 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
         if not ident.moved:
             notes.append(f"the housing did not move: a {move:g} deg move stays trapped in the "
                          "string (friction)")
+    invalid = (speed_invalid if position is None
+               else record_validity(position, start, on_bottom))
+    if not invalid and not ident.initial_settled:
+        invalid = (f"the response was not settled over the {window_s:g} s before the set-point "
+                   f"change at {start:g} s (start the move later)")
+    if invalid:
+        notes.append(invalid)
     fit_result = None
-    if fit and ident.moved:
+    if fit and ident.moved and not invalid:
         try:
             fit_result = fit_fopdt(rec.time_s, u, y, ident.start_time_s,
                                    guess=(ident.change / max(abs(u[-1] - u[0]), 1e-12)
@@ -598,9 +698,12 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
     td_move = (float(position.top_drive_angle_rad[-1] - position.top_drive_angle_rad[0]) / DEG
                if position is not None else math.nan)
     h_move = (ident.change / DEG if position is not None else math.nan)
+    td_value = math.nan if invalid else ident.dead_time_s
     return StepTestResult(
-        method=method, rpm=rpm, dead_time_s=ident.dead_time_s,
-        time_constant_s=ident.time_constant_s, analytical_time_constant_s=tau_a,
+        method=method, rpm=rpm, dead_time_s=td_value,
+        time_constant_s=math.nan if invalid else ident.time_constant_s,
+        analytical_time_constant_s=tau_a, valid=not invalid, invalid_reason=invalid,
+        setpoint_dead_time_s=td_value + (ident.start_time_s - start),
         identification=ident, fit=fit_result, speed_identification=ident_speed,
         string_delta_torque_nm=sdt, omega_rad_s=omega_td, length_m=length,
         pipe_polar_m4=polar, shear_modulus_pa=g_mod, steady_twist_rad=twist,

@@ -83,14 +83,21 @@ def _cmd_step_test(args: argparse.Namespace) -> int:
     if args.method == "slide":
         return _cmd_slide_test(args)
     case = _checked_case(args)
-    if args.wob_lbf is not None:  # bit on bottom: hole depth = bit depth
+    if args.method == "thesis":  # the thesis's protocol, its values fixed (drillsim.table52)
+        from .table52 import thesis_step_test
+
+        changes = {k: v for k, v in (("wob_lbf", args.wob_lbf), ("move_deg", args.move_deg),
+                                     ("rpm", args.rpm)) if v is not None}
+        result = thesis_step_test(case, **changes)
+    elif args.wob_lbf is not None:  # bit on bottom: hole depth = bit depth
         from .model import build_model
         from .units import FT
 
         case = case.with_overrides(
             {"well.hole_depth_ft": build_model(case).string_length_m / FT})
-    result = step_test(case, method=args.method, rpm=args.rpm, move_deg=args.move_deg,
-                       flow_gpm=args.flow_gpm, wob_lbf=args.wob_lbf)
+    if args.method != "thesis":
+        result = step_test(case, method=args.method, rpm=args.rpm, move_deg=args.move_deg,
+                           flow_gpm=args.flow_gpm, wob_lbf=args.wob_lbf)
     summary = result.summary()
     if args.plot:
         plot_step_test(result, Path(args.plot))
@@ -102,11 +109,13 @@ def _cmd_step_test(args: argparse.Namespace) -> int:
         print(f"time_constant_s {summary['time_constant_s']:.3f}")
         print(f"analytical_time_constant_s {summary['analytical_time_constant_s']:.3f}")
         print(f"method {summary['method']}")
+        if not result.valid:
+            print(f"invalid {result.invalid_reason}")
         extra = (f"{case.source}: bit {summary['bit_depth_ft']:,.0f} ft, {result.nodes} nodes, "
                  f"{summary['rpm']:g} rpm; string delta torque "
                  f"{summary['string_delta_torque_ftlbf']:,.0f} ft·lbf, steady twist "
                  f"{summary['steady_twist_deg']:,.0f} deg")
-        if args.method == "position":
+        if args.method in ("position", "thesis"):
             extra += (f", move {summary['top_drive_move_deg']:,.0f} deg at the top drive → "
                       f"{summary['housing_move_deg']:,.0f} deg at the housing")
         if result.fit is not None:
@@ -180,10 +189,14 @@ def _step_options(p: argparse.ArgumentParser, method_default: str = "position") 
     p.add_argument("--rpm", type=RPM_OPT, default=60.0,
                    help="top-drive speed of the step or of the move [rpm], (0, 300] "
                    "(default 60)")
-    p.add_argument("--method", choices=("position", "speed", "slide"), default=method_default,
-                   help="position: 0 -> RPM -> 0 move, housing angle (thesis); speed: 0 -> RPM "
-                   "step, housing speed; slide: a small top-drive move while sliding on "
-                   "bottom, tool face (step-test only; default %(default)s)")
+    p.add_argument("--method", choices=("position", "speed", "slide", "thesis"),
+                   default=method_default,
+                   help="position: 0 -> RPM -> 0 move, housing angle, off bottom; speed: 0 -> "
+                   "RPM step, housing speed; slide: a small top-drive move while sliding on "
+                   "bottom, tool face; thesis: the thesis's protocol (on bottom, WOB 10 klbf "
+                   "held by an auto-driller, motor at 400 gpm, 360 deg move at 60 rpm after "
+                   "120 s; --wob-lbf/--move-deg/--rpm change it; docs/analysis.md) (slide and "
+                   "thesis: step-test only; default %(default)s)")
     p.add_argument("--move-deg", type=Number(0, 36000, "deg", lo_open=True),
                    help="(0, 36000] top-drive move of the position test [deg] (default: the steady "
                    "wind-up twist plus one turn, rounded up to whole turns)")

@@ -14,7 +14,11 @@ by its PI; after ``settle_s`` the top drive is turned by ``move_deg`` at ``move_
 tool face (unwrapped) is recorded for ``observe_s``. The drift of the tool face before the
 move (reactive torque still settling), fitted as a straight line over the last
 ``drift_window_s``, is removed; T_d and τ then follow the thresholds of
-:func:`drillsim.analysis.identify_response` (2 % onset, 63.2 % point, FOPDT correction).
+:func:`drillsim.analysis.identify_response` (2 % onset, 63.2 % point, FOPDT correction), the
+initial value from the last ``initial_window_s`` of the settle only (the start-up transient of
+the motor and the slack-off must not bias it). The test is invalid (T_d, τ NaN, ``valid``
+False, ``invalid_reason``) when the drift-corrected tool face was not settled over that window
+or the bit left the bottom after the move.
 
 Analytical estimate beside it (the viscous analogue of thesis Eq. 57): τ_v = c/k with
 c = Σ μ_k F_N r_c²/|u̇| over the sliding contacts just before the move and k = G·J_pipe/L.
@@ -49,19 +53,21 @@ class SlideStepResult:
     rop_ft_per_h: float
     bit_depth_ft: float
     simulated_s: float
+    valid: bool = True
+    invalid_reason: str = ""
 
     @property
     def dead_time_s(self) -> float:
-        return self.identification.dead_time_s
+        return self.identification.dead_time_s if self.valid else math.nan
 
     @property
     def time_constant_s(self) -> float:
-        return self.identification.time_constant_s
+        return self.identification.time_constant_s if self.valid else math.nan
 
     @property
     def plant_gain(self) -> float:
         """K of the FOPDT model: tool-face change per degree of top-drive move [-]."""
-        return self.tool_face_change_deg / self.move_deg
+        return self.tool_face_change_deg / self.move_deg if self.valid else math.nan
 
     def summary(self) -> dict[str, Any]:
         return {"dead_time_s": self.dead_time_s, "time_constant_s": self.time_constant_s,
@@ -70,7 +76,8 @@ class SlideStepResult:
                 "tool_face_change_deg": self.tool_face_change_deg,
                 "drift_deg_per_s": self.drift_deg_per_s, "wob_lbf": self.wob_lbf,
                 "rop_ft_per_h": self.rop_ft_per_h, "bit_depth_ft": self.bit_depth_ft,
-                "settled": self.identification.settled, "simulated_s": self.simulated_s}
+                "settled": self.identification.settled, "valid": self.valid,
+                "invalid_reason": self.invalid_reason, "simulated_s": self.simulated_s}
 
 
 def bit_damper_n_s_per_m(loop: ClosedLoop, flow_m3_s: float) -> float:
@@ -88,7 +95,8 @@ def bit_damper_n_s_per_m(loop: ClosedLoop, flow_m3_s: float) -> float:
 def slide_step_test(case: Case | str, *, rop_ft_per_h: float = 60.0, flow_gpm: float = 400.0,
                     move_deg: float = 90.0, move_rpm: float = 5.0, settle_s: float = 200.0,
                     observe_s: float = 600.0, drift_window_s: float = 50.0,
-                    dt: float | None = None) -> SlideStepResult:
+                    initial_window_s: float = 10.0, dt: float | None = None
+                    ) -> SlideStepResult:
     """Slide on bottom, turn the top drive by ``move_deg`` and identify T_d, τ of the tool
     face (module docstring). The bit starts on bottom (hole depth = bit depth)."""
     case = load_case(case) if isinstance(case, str) else case
@@ -129,7 +137,14 @@ def slide_step_test(case: Case | str, *, rop_ft_per_h: float = 60.0, flow_gpm: f
     window = (t > t_move - drift_window_s) & (t <= t_move)
     slope, offset = np.polyfit(t[window], tf[window], 1)
     y = tf - (offset + slope * np.minimum(t, t_move))
-    ident = identify_response(t, y, t_move)
+    ident = identify_response(t, y, t_move, initial_window_s=initial_window_s)
+    invalid = ""
+    if not ident.initial_settled:
+        invalid = (f"the tool face was not settled over the {initial_window_s:g} s before the "
+                   f"move at {t_move:g} s (drift removed)")
+    wob_after = np.array([r["wob_lbf"] for r in rows])[t > t_move]
+    if not invalid and np.any(wob_after <= 0.0):
+        invalid = "the bit left the bottom after the move (an off-bottom test)"
     tail = t > t[-1] - 20.0
     return SlideStepResult(
         identification=ident, viscous_time_constant_s=c_visc / k_tors, move_deg=move_deg,
@@ -138,7 +153,8 @@ def slide_step_test(case: Case | str, *, rop_ft_per_h: float = 60.0, flow_gpm: f
                                if keep])),
         rop_ft_per_h=float(np.mean([r["rop_ft_per_h"] for r, keep in zip(rows, tail,
                                                                           strict=True) if keep])),
-        bit_depth_ft=bit_depth_ft, simulated_s=float(t[-1]))
+        bit_depth_ft=bit_depth_ft, simulated_s=float(t[-1]), valid=not invalid,
+        invalid_reason=invalid)
 
 
 __all__ = ["SlideStepResult", "bit_damper_n_s_per_m", "slide_step_test"]
