@@ -494,3 +494,31 @@ def test_standard_output_that_cannot_be_written_is_one_line(tmp_path: Path) -> N
     reader.stdin.close()
     reader.wait(timeout=30)
     one_line_error(proc, "standard output", "Broken pipe")
+
+
+def test_a_pickled_case_carries_its_files(tmp_path: Path) -> None:
+    """What every worker receives: unpickled where the client's files are gone, the case
+    still builds, from copies of the same bytes; where they are there, it is untouched."""
+    import pickle
+
+    from drillsim.case import load_case
+    from drillsim.model import build_model
+
+    (tmp_path / "s.csv").write_text("md_ft,inc_deg,azi_deg\n0,0,0\n3000,0,0\n6000,30,90\n")
+    (tmp_path / "str.csv").write_bytes((BUNDLED / "strings" / "string1_dp_motor.csv")
+                                       .read_bytes())
+    (tmp_path / "c.toml").write_text(STEP_CASE.replace('"vertical"', '"s.csv"').replace(
+        '"string1_dp_motor"', '"str.csv"'))
+    case = load_case(tmp_path / "c.toml")
+    blob = pickle.dumps(case)
+    same = pickle.loads(blob)
+    assert same.value("well", "survey") == "s.csv"  # files there: nothing rewritten
+    reference = build_model(case)
+    for name in ("s.csv", "str.csv", "c.toml"):
+        (tmp_path / name).unlink()
+    moved = pickle.loads(blob)
+    survey = Path(moved.value("well", "survey"))
+    assert survey.name == "s.csv" and survey.read_bytes().startswith(b"md_ft,inc_deg")
+    model = build_model(moved.with_overrides({"string.bit_depth_ft": 5000.0}))
+    assert model.n_nodes == reference.n_nodes
+    assert model.trajectory.md_end_m == pytest.approx(6000 * 0.3048)

@@ -229,6 +229,65 @@ class Case:
 
     raw_given: dict[str, Any] = field(default_factory=dict)
 
+    # A pickled Case carries the bytes of the files it names (survey, string, schedule), so
+    # a worker on another machine (Dask, no shared filesystem) runs it without the client's
+    # paths: unpickled where a file is missing or differs, the copy is written to a
+    # content-addressed folder of the worker and the key points there.
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_file_contents"] = _file_contents(self)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        files = state.pop("_file_contents", {})
+        self.__dict__.update(state)
+        for dotted, (original, data) in files.items():
+            _localize(self, dotted, original, data)
+
+
+#: Case keys that name files, with the kind of file (resources.resolve).
+FILE_KEYS = (("well", "survey", "survey"), ("string", "components", "string"),
+             ("schedule", "file", "schedule"))
+
+
+def _file_contents(case: Case) -> dict[str, tuple[str, bytes]]:
+    from .resources import resolve
+
+    out = {}
+    for section, key, kind in FILE_KEYS:
+        name = case.values.get(section, {}).get(key)
+        if isinstance(name, str):
+            try:
+                path = resolve(name, kind, case.folder)
+                out[f"{section}.{key}"] = (str(path), path.read_bytes())
+            except (DrillsimError, OSError):  # reported where it is loaded
+                continue
+    return out
+
+
+def _localize(case: Case, dotted: str, original: str, data: bytes) -> None:
+    """Point ``dotted`` at a local copy of ``data`` unless ``original`` holds exactly it."""
+    import hashlib
+    import os
+    import tempfile
+
+    try:
+        if Path(original).read_bytes() == data:
+            return
+    except OSError:
+        pass
+    digest = hashlib.sha256(data).hexdigest()[:20]
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    local = Path(tempfile.gettempdir()) / f"drillsim-files-{uid}" / digest / Path(original).name
+    if not local.is_file():
+        local.parent.mkdir(parents=True, exist_ok=True)
+        tmp = local.with_name(f".{local.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, local)
+    section, key = dotted.split(".")
+    case.values[section][key] = str(local)
+    case.raw_given.setdefault(section, {})[key] = str(local)
+
 
 def parse_case(raw: dict[str, Any], source: str = "<inline>", folder: Path | None = None) -> Case:
     """Check a parsed TOML mapping against SCHEMA and fill in defaults."""

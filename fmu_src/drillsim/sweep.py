@@ -11,21 +11,19 @@ NaN results; the others go on. The CSV is rewritten atomically after every finis
 so an interrupted sweep can be resumed: points already in the output file (without error)
 are skipped.
 
-Tasks carry the case and the CONTENTS of its survey, string and schedule files
-(:class:`PortableCase`), never the client's paths: a worker on another machine needs only
-drillsim installed. A Dask sweep never waits forever: the address is probed first (a few
-seconds; an HTTP answer is reported as the dashboard port, anything else that is not Dask
-as another protocol), and with no worker for ``worker_timeout_s`` the sweep stops, keeps
-the finished rows in the output and raises :class:`SweepAborted`.
+Tasks carry the case and the CONTENTS of its survey, string and schedule files (a pickled
+:class:`drillsim.case.Case` does), never only the client's paths: a worker on another
+machine needs only drillsim installed. A Dask sweep never waits forever: the address is
+probed first (a few seconds; an HTTP answer is reported as the dashboard port, anything
+else that is not Dask as another protocol), and with no worker for ``worker_timeout_s`` the
+sweep stops, keeps the finished rows in the output and raises :class:`SweepAborted`.
 """
 
 from __future__ import annotations
 
-import copy
 import csv
 import math
 import socket
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
@@ -34,9 +32,8 @@ from itertools import product
 from pathlib import Path
 from typing import Any
 
-from .case import SCHEMA, Case, check_survey_reach, load_case, parse_case
+from .case import SCHEMA, Case, check_survey_reach, load_case
 from .errors import DrillsimError, SimulationError
-from .resources import resolve
 
 #: First columns of the sweep CSV (INTERFACE.md §4), then the swept keys, then these extras.
 RESULT_COLUMNS = ("md_ft", "dead_time_s", "time_constant_s", "analytical_time_constant_s")
@@ -52,9 +49,6 @@ MD_KEY = "md_ft"
 CONNECT_TIMEOUT_S = 3.0
 #: A sweep with no Dask worker for this long stops (finished rows saved) [s].
 WORKER_TIMEOUT_S = 20.0
-#: Case keys that name files, with the kind of file (resources.resolve).
-FILE_KEYS = (("well", "survey", "survey"), ("string", "components", "string"),
-             ("schedule", "file", "schedule"))
 
 
 class SweepAborted(DrillsimError):
@@ -192,59 +186,6 @@ def make_spec(case: Case | str | Path, md_ft: str | Sequence[float] | None = Non
             check_survey_reach(c, model.bit_depth_m, model.trajectory.md_end_m,
                                c.value("well", "survey"))
     return spec
-
-
-# --------------------------------------------------------------------------- portable case
-
-
-@dataclass(frozen=True)
-class PortableCase:
-    """A case with the bytes of every file it names, for a worker that cannot see them.
-
-    ``files`` maps ``section.key`` to (file name, contents); :meth:`materialize` writes them
-    into a folder of the worker and points the keys there.
-    """
-
-    raw: dict[str, Any]
-    source: str
-    files: dict[str, tuple[str, str, bytes]]  # key -> (client's path, file name, bytes)
-
-    @classmethod
-    def of(cls, case: Case) -> PortableCase:
-        files = {}
-        for section, key, kind in FILE_KEYS:
-            name = case.values[section][key]
-            if isinstance(name, str):
-                path = resolve(name, kind, case.folder)
-                files[f"{section}.{key}"] = (str(path), path.name, path.read_bytes())
-        return cls(copy.deepcopy(case.raw_given), case.source, files)
-
-    def materialize(self, folder: Path) -> tuple[Case, dict[str, str]]:
-        """The case with its files written into ``folder``; and local path → client's path."""
-        raw = copy.deepcopy(self.raw)
-        names = {}
-        for dotted, (original, name, data) in self.files.items():
-            section, key = dotted.split(".")
-            local = Path(folder) / f"{section}_{key}_{name}"
-            local.write_bytes(data)
-            raw.setdefault(section, {})[key] = str(local)
-            names[str(local)] = original
-        return parse_case(raw, self.source, Path(folder)), names
-
-
-def run_portable_point(case: PortableCase, overrides: dict[str, Any], point: dict[str, float],
-                       step_options: dict[str, Any]) -> dict[str, Any]:
-    """:func:`run_point` in a worker from a :class:`PortableCase` (a temporary folder)."""
-    with tempfile.TemporaryDirectory(prefix="drillsim-task-") as folder:
-        try:
-            local, names = case.materialize(Path(folder))
-        except DrillsimError as exc:
-            return {**point, **{c: math.nan for c in RESULT_COLUMNS[1:]},
-                    "error": f"DrillsimError: {exc}"}
-        row = run_point(local, overrides, point, step_options)
-        for here, there in names.items():  # messages name the client's files
-            row["error"] = str(row.get("error", "")).replace(here, there)
-    return row
 
 
 # --------------------------------------------------------------------------- worker
@@ -400,7 +341,7 @@ def _run_on_dask(client: Any, submit: list[tuple[dict[str, float], tuple]],
 
     from distributed import wait
 
-    futures = {client.submit(run_portable_point, *args, pure=False): p for p, args in submit}
+    futures = {client.submit(run_point, *args, pure=False): p for p, args in submit}
     pending = set(futures)
     alone_since: float | None = None
     lost = "lost the scheduler"
@@ -503,7 +444,7 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | N
     """Run every point; returns the rows sorted by the swept values (CSV written if output).
 
     ``scheduler`` (a Dask address) or ``executor`` run the points elsewhere, each task with
-    the case's file contents (:class:`PortableCase`); ``workers`` = 1 runs them here. A Dask
+    the case's file contents (a pickled Case); ``workers`` = 1 runs them here. A Dask
     sweep left without workers for ``worker_timeout_s`` raises SweepAborted after saving.
     """
     from .timeseries import write_csv
@@ -555,18 +496,16 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, scheduler: str | N
 
             bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="case",
                        desc="sweep", leave=False)
-        portable = (PortableCase.of(spec.case)
-                    if todo and (client is not None or executor is not None) else None)
-        tasks = [(p, (portable, spec.overrides(p), p, spec.step_options)) for p in todo]
+        tasks = [(p, (spec.case, spec.overrides(p), p, spec.step_options)) for p in todo]
         if client is not None:
             _run_on_dask(client, tasks, finished, worker_timeout_s,
                          f"--scheduler {scheduler or client.scheduler.address}")
         elif todo and executor is None:  # in-process, serial
-            for p in todo:
-                finished(p, run_point(spec.case, spec.overrides(p), p, spec.step_options))
+            for p, args in tasks:
+                finished(p, run_point(*args))
         elif todo:
             futures: dict[Future, dict[str, float]] = {
-                executor.submit(run_portable_point, *args): p for p, args in tasks}
+                executor.submit(run_point, *args): p for p, args in tasks}
             for fut in as_completed(futures):
                 p = futures[fut]
                 try:
