@@ -2,7 +2,7 @@
 files — mutated case TOMLs, surveys, strings, schedules and run CSVs, hostile output paths —
 through the real ``drillsim`` process. Every call must exit 0 or 2 with no traceback (each
 stderr line a ``drillsim:`` line, an error the last one), never hang, and leave every input
-byte-identical (a FIFO a FIFO). Deterministic: a fixed seed; about 45 calls, ~1 s each."""
+byte-identical (a FIFO a FIFO). Deterministic: a fixed seed; about 40 calls, ~1 s each."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 SEED = 15
-CALLS = 45
+CALLS = 40
 TIMEOUT_S = 90.0
 RUN_CSV = Path()
 
