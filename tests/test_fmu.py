@@ -1,5 +1,6 @@
-"""The built FMUs (build_fmu.py): model descriptions, loading from elsewhere, a closed loop,
-error paths and FMU state.
+"""The pythonfmu FMUs (build_fmu.py --python-plants: the plants as pythonfmu FMUs, and the
+controller blocks): model descriptions, loading from elsewhere, a closed loop, error paths and
+FMU state. The native plants are tested in test_native_fmu.py.
 
 The FMUs are built once per session in a subprocess. Every FMU is loaded in a fresh
 subprocess (pythonfmu keeps a loaded module for the life of the process, so in-process
@@ -41,10 +42,8 @@ from pathlib import Path
 _src = Path(os.environ["DRILLSIM_TEST_FMU_SRC"]).resolve()
 sys.path[:] = [p for p in sys.path if not p or Path(p).resolve() != _src]
 assert "drillsim" not in sys.modules
-# As a master should (see drillsim_fmu_common._preload_native_libraries): scipy's and
-# numba's native libraries loaded before the first pythonfmu FMU, or the process may abort
-# at exit.
-import numba
+# As a master should (see drillsim_fmu_common.preload_native_libraries): scipy's native
+# libraries loaded before the first pythonfmu FMU, or the process may abort at exit.
 import scipy.linalg
 import ctypes
 import fmpy.fmi2 as f2
@@ -144,7 +143,9 @@ def run_fmu_script(code: str, cwd: Path, timeout: float = 180.0) -> dict[str, An
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("fmus")
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out)],
+    # the pythonfmu plants (build_fmu.py --python-plants); the native ones: test_native_fmu.py
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out),
+                           "--python-plants", "--platforms", "linux64"],
                           capture_output=True, text=True, timeout=300, cwd=out)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for name in FMUS:
@@ -154,7 +155,7 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def drillstring_dir(fmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """DrillString.fmu extracted once: numba's cache in it then serves later subprocesses."""
+    """DrillString.fmu (pythonfmu) extracted once for the subprocesses."""
     target = tmp_path_factory.mktemp("drillstring_unzipped")
     with zipfile.ZipFile(fmu_dir / "DrillString.fmu") as zf:
         zf.extractall(target)
@@ -251,11 +252,13 @@ def test_controller_ports(fmu_dir: Path) -> None:
         "TopDrivePI": ({"top_drive_speed_setpoint": "rad/s", "top_drive_speed": "rad/s"},
                        {"top_drive_torque": "N.m"}, {"kp", "ti", "torque_limit"}),
         "ToolFaceController": (
-            {"tool_face_setpoint": "deg", "tool_face_mwd": "deg", "top_drive_angle": "rad"},
+            {"tool_face_setpoint": "deg", "tool_face_mwd": "deg", "top_drive_angle": "rad",
+             "tool_face_active": None},
             {"top_drive_speed_setpoint": "rad/s", "moving": None},
             {"dead_time", "time_constant", "gain", "deadband", "mwd_latency"}),
         "Schedule": ({}, {"block_velocity_setpoint": "m/s", "top_drive_speed_setpoint": "rad/s",
-                          "pump_flow": "m3/s", "tool_face_setpoint": "deg"}, {"table"}),
+                          "pump_flow": "m3/s", "tool_face_setpoint": "deg",
+                          "tool_face_active": None}, {"table"}),
     }
     for name, (inputs, outputs, params) in ports.items():
         md = read_model_description(str(fmu_dir / f"{name}.fmu"))
@@ -390,9 +393,10 @@ def test_controller_from_another_folder(fmu_dir: Path, tmp_path: Path, name: str
     res = run_fmu_script(code, cwd=tmp_path)
     if name == "Schedule":
         first = res["first"]
-        assert math.isnan(first.pop("tool_face_setpoint"))  # no tool-face column: NaN
+        # no tool-face column: "off" is a Boolean, the set point holds 0 (never NaN)
+        assert first.pop("tool_face_active") in (False, 0)
         assert first == {"block_velocity_setpoint": 0.0, "top_drive_speed_setpoint": 0.0,
-                         "pump_flow": 0.0}
+                         "pump_flow": 0.0, "tool_face_setpoint": 0.0}
         out = res["out"]
         assert out["block_velocity_setpoint"] == pytest.approx(60 * FT / 3600)
         assert out["top_drive_speed_setpoint"] == pytest.approx(30 * RPM)
