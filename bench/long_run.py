@@ -130,9 +130,6 @@ def run(hours: float, quiet: bool) -> dict:
     n_cycles = max(1, round(hours * 3600.0 / cycle_s))
     steps = round(cycle_s / h)
     out = loop.sim.outputs()
-    loop.sim.step(loop.sim.static_hook_load_n, 0.0, 0.0, loop.sim.dt)  # compile (numba cache)
-    loop = ClosedLoop(case)
-    out = loop.sim.outputs()
     geometry = weights(loop)
     cycles = [{"cycle": 0, "rss_mb": rss_mb(), **probe(loop, out)}]
     if not quiet:

@@ -24,7 +24,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Variability
 from pythonfmu.variables import Real
 
-common.preload_native_libraries("scipy.linalg", "numba")  # see there: exit-time aborts
+common.preload_native_libraries("scipy.linalg")  # see there: exit-time aborts
 
 DEFAULT_CASE = "appalachia"
 MODEL = "LumpedDrillString"

@@ -11,8 +11,9 @@ value (``solver.dt_s``, ``mwd.update_period_s``, ``mwd.latency_s``,
 ``mwd.tool_face_offset_deg``) and reads back as that value after initialization.
 
 The simulation is built in fmi2ExitInitializationMode (static equilibrium: the string hanging
-from the block at rest), so the outputs are valid right after initialization; the numba
-kernels are compiled there too (a few seconds the first time in a fresh folder). Each doStep
+from the block at rest), so the outputs are valid right after initialization. The time step
+is the C engine bundled with the drillsim package (its library for the build host only: the
+native DrillString.fmu of drillsim.native_fmu is the portable one). Each doStep
 holds the inputs over the communication step (internal Newmark steps of ``internal_step``).
 FMU state (fmi2Get/SetFMUstate, serializable) is the complete numerical state.
 """
@@ -25,7 +26,7 @@ import drillsim_fmu_common as common
 from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
 
-common.preload_native_libraries("scipy.linalg", "numba")  # see there: exit-time aborts
+common.preload_native_libraries("scipy.linalg")  # see there: exit-time aborts
 
 #: Case used when the master does not set ``case`` (overridden by the build's defaults file).
 DEFAULT_CASE = "appalachia"
@@ -65,8 +66,4 @@ class DrillString(common.PlantSlave, Fmi2Slave):
         except DrillsimError as exc:
             raise common.FmuError(f"case {case.source}: {exc}") from None
         mwd = self._plant_telemetry(sim, period, latency)
-        # Compile the kernels now (first use in this folder), then restore the rest state.
-        rest = sim.get_state()
-        sim.step(sim.static_hook_load_n, 0.0, 0.0, sim.dt)
-        sim.set_state(rest)
         self._plant_start(sim, mwd)
