@@ -72,13 +72,16 @@ def test_turn_on_is_timed_from_the_set_point_change_not_from_start_up_wiggles():
     assert t_on == pytest.approx(10.2 + 0.02 * 0.5, abs=H)
 
 
-def _record(wob_lbf: np.ndarray, motor_rpm: np.ndarray, contact: np.ndarray) -> StepRecord:
+def _record(wob_lbf: np.ndarray, motor_rpm: np.ndarray, contact: np.ndarray,
+            torque_nm: np.ndarray | None = None) -> StepRecord:
     n = wob_lbf.size
     t = np.arange(n) * H
     z = np.zeros(n)
     return StepRecord(method="position", rpm=60.0, time_s=t, setpoint_rad_s=z,
                       top_drive_speed_rad_s=z, top_drive_angle_rad=z, housing_angle_rad=z,
-                      housing_speed_rad_s=z, surface_torque_nm=z, motor_torque_nm=z,
+                      housing_speed_rad_s=z,
+                      surface_torque_nm=z if torque_nm is None else torque_nm,
+                      motor_torque_nm=z,
                       wob_n=wob_lbf * LBF, step_time_s=1.0, motor_speed_rad_s=motor_rpm * RPM,
                       contact=contact, motor_no_load_rad_s=150.0 * RPM)
 
@@ -107,6 +110,19 @@ def test_a_bit_off_bottom_makes_an_on_bottom_test_invalid():
     rec = _record(np.full(n, 5000.0), np.full(n, 100.0), contact)
     assert "left the bottom" in record_validity(rec, 1.0, on_bottom=True)
     assert record_validity(rec, 1.0, on_bottom=False) == ""
+
+
+def test_a_weight_the_string_cannot_deliver_or_a_saturated_top_drive_is_invalid():
+    n = 3000
+    wob = np.full(n, 3000.0)  # the slack-off hangs in axial drag: 3 of 10 klbf
+    rec = _record(wob, np.full(n, 120.0), np.ones(n))
+    assert "under half the target" in record_validity(rec, 20.0, True, 10000.0 * LBF)
+    assert record_validity(rec, 20.0, True, 5000.0 * LBF) == ""
+    torque = np.full(n, 20000.0)
+    torque[2500:] = 40000.0
+    rec = _record(np.full(n, 10000.0), np.full(n, 90.0), np.ones(n), torque)
+    assert "torque limit" in record_validity(rec, 20.0, True, torque_limit_nm=40000.0)
+    assert record_validity(rec, 20.0, True, torque_limit_nm=41000.0) == ""
 
 
 @pytest.mark.slow

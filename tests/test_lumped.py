@@ -122,7 +122,7 @@ def test_derived_parameters_of_a_uniform_string(tmp_path):
     w = buoyed_weight_per_m(DP["od_in"] * IN, DP["id_in"] * IN)
     r_c = DP["contact_in"] * IN / 2
     sdt = MU * r_c * w * length * math.sin(math.radians(INCLINATION_DEG)) \
-        + 0.01 * j_string * omega
+        + case.value("damping", "rayleigh_alpha_per_s") * j_string * omega
     assert p.string_delta_torque == pytest.approx(sdt, rel=1e-9)
     tau_a = sdt / omega * length / (G_STEEL * j_pipe)
     assert p.analytical_time_constant == pytest.approx(tau_a, rel=1e-9)

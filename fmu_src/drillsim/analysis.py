@@ -491,10 +491,25 @@ def _still(cols: dict[str, list[float]], window_s: float) -> bool:
 STALL_FRACTION = 0.05  #: a motor below 5 % of its no-load speed counts as stalled
 
 
-def record_validity(rec: StepRecord, from_s: float, on_bottom: bool) -> str:
+def record_validity(rec: StepRecord, from_s: float, on_bottom: bool,
+                    wob_target_n: float | None = None,
+                    torque_limit_nm: float | None = None) -> str:
     """Why a record cannot give T_d and τ after ``from_s`` ('' when it can): the bit left the
-    bottom though ``on_bottom`` was asked for, or the mud motor stalled."""
+    bottom though ``on_bottom`` was asked for, the WOB before ``from_s`` (mean over the 5 s
+    before it) was under half of ``wob_target_n`` (the string cannot deliver the weight), the
+    top drive hit ``torque_limit_nm`` (2 % margin), or the mud motor stalled."""
     after = rec.time_s >= from_s
+    pre = (rec.time_s < from_s) & (rec.time_s >= from_s - 5.0)
+    if wob_target_n is not None and np.any(pre):
+        wob0 = float(np.mean(rec.wob_n[pre]))
+        if wob0 < 0.5 * wob_target_n:
+            return (f"WOB {wob0 / LBF:,.0f} lbf before the set point, under half the target "
+                    f"{wob_target_n / LBF:,.0f} lbf: the sliding string does not deliver the "
+                    "weight (axial drag)")
+    if torque_limit_nm is not None and np.any(
+            np.abs(rec.surface_torque_nm[after]) >= 0.98 * torque_limit_nm):
+        return (f"the top drive reached its torque limit ({torque_limit_nm / FTLBF:,.0f} "
+                "ft·lbf)")
     if on_bottom and rec.contact.size and np.any(rec.contact[after] < 0.5):
         t_off = float(rec.time_s[after][np.argmax(rec.contact[after] < 0.5)])
         return f"the bit left the bottom at t = {t_off:.1f} s (an off-bottom test)"
@@ -633,7 +648,10 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
                                     window_s=speed_window_s, min_change=START_FRACTION * omega_cmd,
                                     initial_window_s=window_s)
     on_bottom = wob_lbf is not None
-    speed_invalid = record_validity(speed, start, on_bottom)
+    checks = {"on_bottom": on_bottom,
+              "wob_target_n": wob_lbf * LBF if wob_lbf is not None else None,
+              "torque_limit_nm": case.value("rig", "top_drive_torque_limit_ftlbf") * FTLBF}
+    speed_invalid = record_validity(speed, start, **checks)
     omega_td = _tail_mean(speed, speed.top_drive_speed_rad_s, speed_window_s)
     sdt = (_tail_mean(speed, speed.surface_torque_nm, speed_window_s)
            - _tail_mean(speed, speed.motor_torque_nm, speed_window_s))
@@ -678,7 +696,9 @@ def step_test(case: Case | str | Path, method: str = "position", rpm: float = 60
             notes.append(f"the housing did not move: a {move:g} deg move stays trapped in the "
                          "string (friction)")
     invalid = (speed_invalid if position is None
-               else record_validity(position, start, on_bottom))
+               else record_validity(position, start, **checks))
+    if not invalid and not ident.moved:
+        invalid = "the response did not move"
     if not invalid and not ident.initial_settled:
         invalid = (f"the response was not settled over the {window_s:g} s before the set-point "
                    f"change at {start:g} s (start the move later)")

@@ -766,6 +766,7 @@ def study_slide(folder: Path, ctx: Context) -> Report:
 from .rocking_study import study_rocking  # noqa: E402 (imports Report from here when run)
 from .slide_study import study_slide_control  # noqa: E402 (imports Report from here when run)
 from .studies_lumped import study_lumped  # noqa: E402 (imports Report and helpers from here)
+from .table52 import study_table52  # noqa: E402 (imports Report from here when run)
 
 STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "static": study_static,
@@ -780,6 +781,7 @@ STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "lumped": study_lumped,
     "rocking": study_rocking,
     "slide_control": study_slide_control,
+    "table52": study_table52,
 }
 
 

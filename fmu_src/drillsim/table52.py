@@ -142,5 +142,167 @@ def deviation_stats(tau: np.ndarray, operator: np.ndarray) -> dict[str, Any]:
             "valid_depths": int(ok.sum())}
 
 
-__all__ = ["THESIS_PROTOCOL", "Table52Row", "deviation_stats", "implied_sdt_nm",
+__all__ = ["PROTOCOLS", "THESIS_PROTOCOL", "Table52Row", "calibrate_to_table52", "deviation_stats",
+           "implied_sdt_nm", "study_table52", "table52_rows",
            "read_table52", "spearman", "thesis_case", "thesis_step_test"]
+
+
+# =========================================================================== calibration
+
+
+def calibrate_to_table52(case: Case, rows: list[Table52Row], rpm: float = 60.0
+                         ) -> dict[str, Any]:
+    """Cased and open-hole friction factors fitted (least squares, relative residuals) so the
+    steady rotating torque of the string (``rigdata.steady_td``, off bottom: the string delta
+    torque without the bit) equals the SDT the thesis's analytical column implies (Eq. 57
+    inverted) at every depth of Table 5.2."""
+    from scipy.optimize import least_squares
+
+    from .rigdata.steady_td import SteadySweep
+    from .units import FT
+
+    depths_m = np.array([r.md_ft for r in rows]) * FT
+    target = np.array([implied_sdt_nm(r.analytical_tau_s, case.with_overrides(
+        {"string.bit_depth_ft": r.md_ft, "well.hole_depth_ft": r.md_ft}), rpm) for r in rows])
+    sweep = SteadySweep(case, depths_m)
+
+    def torque(p: np.ndarray) -> np.ndarray:
+        model = sweep.friction_model(cased=float(p[0]), open_hole=float(p[1]))
+        return sweep.run("rotating", model, rpm=rpm).top_element_torque_nm
+
+    sol = least_squares(lambda p: torque(p) / target - 1.0,
+                        [case.value("friction", "cased"), case.value("friction", "open_hole")],
+                        bounds=([0.0, 0.0], [2.0, 2.0]))
+    jac = sol.jac
+    dof = max(1, target.size - 2)
+    cov = np.linalg.pinv(jac.T @ jac) * float(np.sum(sol.fun**2)) / dof
+    return {"cased": float(sol.x[0]), "open_hole": float(sol.x[1]),
+            "cased_sd": float(math.sqrt(max(cov[0, 0], 0.0))),
+            "open_hole_sd": float(math.sqrt(max(cov[1, 1], 0.0))),
+            "rms_rel_residual": float(np.sqrt(np.mean(sol.fun**2))),
+            "target_sdt_nm": target, "fitted_sdt_nm": torque(sol.x)}
+
+
+PROTOCOLS = ("thesis", "position", "speed")
+#: For context only (not the bar): the thesis protocol at the thesis's own friction inputs.
+UNCALIBRATED = "thesis, friction 0.1/0.3"
+
+
+def table52_rows(case_name: str = "appalachia", protocols: tuple[str, ...] = PROTOCOLS
+                 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Every protocol at the 14 depths of Table 5.2 with the calibrated friction: one row per
+    depth and protocol (s, ft·lbf), and the calibration."""
+    from .units import FTLBF
+
+    base = load_case(case_name)
+    rows = read_table52()
+    cal = calibrate_to_table52(base, rows)
+    calibrated = base.with_overrides({"friction.cased": cal["cased"],
+                                      "friction.open_hole": cal["open_hole"]})
+    out = []
+    for i, r in enumerate(rows):
+        for proto in (*protocols, UNCALIBRATED):
+            if proto == UNCALIBRATED:
+                res = thesis_step_test(base.with_overrides({"string.bit_depth_ft": r.md_ft}))
+            elif proto == "thesis":
+                res = thesis_step_test(calibrated.with_overrides(
+                    {"string.bit_depth_ft": r.md_ft}))
+            else:  # the project's off-bottom tests (bit 50 ft off bottom, no flow, 60 rpm)
+                res = step_test(calibrated.with_overrides(
+                    {"string.bit_depth_ft": r.md_ft, "well.hole_depth_ft": r.md_ft + 50.0}),
+                    proto, 60.0)
+            s = res.summary()
+            out.append({"md_ft": r.md_ft, "protocol": proto, "dead_time_s": s["dead_time_s"],
+                        "time_constant_s": s["time_constant_s"],
+                        "dead_time_plus_tau_s": s["dead_time_s"] + s["time_constant_s"],
+                        "fit_dead_time_s": s["fit_dead_time_s"],
+                        "fit_time_constant_s": s["fit_time_constant_s"],
+                        "analytical_time_constant_s": s["analytical_time_constant_s"],
+                        "valid": s["valid"], "invalid_reason": s["invalid_reason"],
+                        "wob_lbf": s["wob_lbf"],
+                        "string_delta_torque_ftlbf": s["string_delta_torque_ftlbf"],
+                        "target_sdt_ftlbf": float(cal["target_sdt_nm"][i]) / FTLBF,
+                        "operator_tau_s": r.manual_tau_s, "thesis_sim_tau_s": r.sim_tau_s,
+                        "thesis_sim_dead_time_s": r.sim_dead_time_s, "wall_s": s["wall_s"]})
+    return out, cal
+
+
+# =========================================================================== study
+
+
+def study_table52(folder: Path, ctx: Any) -> Any:
+    """Study ``table52`` (registered in :mod:`drillsim.studies`)."""
+    from .studies import Report
+    from .timeseries import atomic_write
+
+    rows, cal = table52_rows()
+    table = read_table52()
+    operator = np.array([r.manual_tau_s for r in table])
+    out_csv = folder / "table52.csv"
+    cols = list(rows[0])
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols)
+            w.writeheader()
+            w.writerows(rows)
+
+    atomic_write(out_csv, write)
+    summary = [{"protocol": "thesis simulator (Table 5.2)",
+                **deviation_stats(np.array([r.sim_tau_s for r in table]), operator)},
+               {"protocol": "analytical, thesis Eq. 57 (Table 5.2)",
+                **deviation_stats(np.array([r.analytical_tau_s for r in table]), operator)}]
+    for proto in (*PROTOCOLS, UNCALIBRATED):
+        sel = [r for r in rows if r["protocol"] == proto]
+        for label, key in (("", "time_constant_s"), (", FOPDT fit", "fit_time_constant_s"),
+                           (", T_d + τ", "dead_time_plus_tau_s")):
+            tau = np.array([float(r[key]) for r in sel])
+            summary.append({"protocol": f"drillsim {proto}{label}",
+                            **deviation_stats(tau, operator)})
+    th = summary[2]
+    obs = [f"Friction calibrated to the SDT implied by the analytical column (Eq. 57 inverted "
+           f"at 60 rpm, {_fmt(cal['target_sdt_nm'][0] / 1.3558179)}–"
+           f"{_fmt(max(cal['target_sdt_nm']) / 1.3558179)} ft·lbf): cased "
+           f"{cal['cased']:.3f} ± {cal['cased_sd']:.3f}, open hole {cal['open_hole']:.3f} ± "
+           f"{cal['open_hole_sd']:.3f} (thesis inputs 0.1 / 0.3); RMS relative residual "
+           f"{100 * cal['rms_rel_residual']:.1f} %.",
+           f"Thesis protocol: {th['valid_depths']} of {len(table)} depths valid; mean |τ − "
+           f"operator τ| {_fmt(th['mean_abs_dev_pct'])} % of the operator value, Spearman ρ "
+           f"{_fmt(th['spearman_rho'])} (thesis simulator {_fmt(summary[0]['mean_abs_dev_pct'])}"
+           f" %, ρ {_fmt(summary[0]['spearman_rho'])})."]
+    for proto in ("thesis", UNCALIBRATED):
+        bad = [r for r in rows if r["protocol"] == proto and not r["valid"]]
+        if bad:
+            obs.append(f"Invalid runs, {proto}: " + "; ".join(
+                f"{r['md_ft']:,.0f} ft: {r['invalid_reason']}" for r in bad) + ".")
+    obs.append("Which protocol is an operator's τ: the operator tunes τ of the SCADA's tool-face "
+               "projection so that it matches how the tool face answers top-drive moves *while "
+               "sliding on bottom with the motor running* (the reactive torque and the sliding "
+               "contacts are part of that plant). The thesis protocol (and the slide test) "
+               "measure that plant; the off-bottom position and speed tests measure the string "
+               "at rest axially, where friction holds it and moves the dead time, not τ. The "
+               "off-bottom T_d, not τ, is the number that grows like the operator's τ.")
+    return Report(
+        "table52", "Table 5.2 with calibrated friction (thesis §5.1)",
+        "`appalachia` at the 14 depths of thesis Table 5.2 (bit depth 5,000–8,250 ft), friction "
+        "factors calibrated once to the SDT the analytical column implies; protocols: thesis "
+        "(`step-test --method thesis`: on bottom, WOB 10 klbf by auto-driller, motor 400 gpm, "
+        "360° at 60 rpm), position and speed (off bottom, 60 rpm, no flow); one operating point.",
+        "Thesis protocol: mean |τ − operator τ| ≤ 15 % of the operator value (thesis simulator "
+        "13 %) and Spearman ρ ≥ 0.95 against the operator column.",
+        obs,
+        [("thesis protocol: mean |dev| ≤ 15 % of the operator τ",
+          bool(th["mean_abs_dev_pct"] <= 15.0)),
+         ("thesis protocol: Spearman ρ ≥ 0.95", bool(th["spearman_rho"] >= 0.95))],
+        [], [("Mean |τ − operator τ| and Spearman ρ per protocol", summary,
+              ["protocol", "mean_abs_dev_pct", "spearman_rho", "valid_depths"]),
+             ("Every depth and protocol", rows,
+              ["md_ft", "protocol", "dead_time_s", "time_constant_s", "fit_dead_time_s",
+               "fit_time_constant_s",
+               "analytical_time_constant_s", "operator_tau_s", "thesis_sim_tau_s", "valid",
+               "wob_lbf", "string_delta_torque_ftlbf", "target_sdt_ftlbf"])],
+        [out_csv])
+
+
+def _fmt(v: float) -> str:
+    return "—" if not math.isfinite(v) else f"{v:,.2f}" if abs(v) < 100 else f"{v:,.0f}"
