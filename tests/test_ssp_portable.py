@@ -78,10 +78,16 @@ def test_every_output_declares_no_direct_feedthrough(built):
             name = variables[int(u.get("index")) - 1].get("name")
             # present and empty: FMI 2.0 reads a missing attribute as "every input"
             assert u.get("dependencies") == "", (fmu.name, name)
-        # InitialUnknowns list outputs whose initial is approx/calculated: ours are exact
-        assert all(sv.get("initial") == "exact" for i, sv in enumerate(variables, start=1)
-                   if i in outputs), fmu.name
-        assert structure.find("InitialUnknowns") is None, fmu.name
+        # InitialUnknowns: every output whose initial is not "exact" (the pythonfmu blocks'
+        # are exact; the native plant's are calculated), none depending on an input
+        calculated = [i for i in outputs if variables[i - 1].get("initial") != "exact"]
+        initial = {int(u.get("index")): u.get("dependencies")
+                   for u in structure.findall("InitialUnknowns/Unknown")}
+        assert set(calculated) <= set(initial), fmu.name
+        inputs = {i for i, sv in enumerate(variables, start=1) if sv.get("causality") == "input"}
+        for index, deps in initial.items():
+            assert deps is not None, (fmu.name, index)
+            assert not {int(d) for d in deps.split()} & inputs, (fmu.name, index)
 
 
 # =========================================================================== the SSP files
@@ -310,7 +316,7 @@ import sys
 import numpy as np
 from drillsim.cosim import run_system
 ssp, out = sys.argv[1], sys.argv[2]
-rec = ["DrillString.tool_face", "DrillString.wob", "DrillString.top_drive_speed"]
+rec = ["DrillString.tool_face", "DrillString.wob"]
 res = {f"{m}|{k}": v for m in ("gauss-seidel", "jacobi")
        for k, v in run_system(ssp, method=m, record=rec).items()}
 np.savez(out, **res)
@@ -350,14 +356,27 @@ def test_omsimulator_runs_the_stock_systems_without_algebraic_loops(oms_and_dril
 
 @pytest.mark.slow
 def test_omsimulator_ends_where_drillsim_cosim_ends(oms_and_drillsim):
-    """OMSimulator's fixed-step master is a Jacobi master: it gives ``drillsim cosim
-    --method jacobi``'s result (as libcosim does) up to the 12 digits of its CSV; the
-    Gauss–Seidel run (one step less delay per loop) ends within a fraction of a degree and
-    of an rpm. Tool face at the end of the slide, WOB, the rotary step's top-drive speed."""
+    """OMSimulator's fixed-step master is a Jacobi master: over the first 30 s of the slide
+    it gives ``drillsim cosim --method jacobi``'s plant outputs to 1e-8 of their range (its
+    CSV has 12 digits; measured with the native plant: 2e-10). Over the whole 900 s of
+    sliding on stick/slip friction such differences grow (measured: 0.001 deg of tool face
+    at the end), hence the end tool face within 0.01 deg and WOB within 1e-4. Gauss–Seidel
+    (one step less delay per loop) ends within 0.5 deg and 0.05 rpm. Printed for the record:
+    tool face at the end of the slide, WOB, the rotary step's top-drive speed."""
     from drillsim.units import LBF, RPM
 
     slide = oms_and_drillsim["slide_toolface.ssp"]
     oms = slide["oms"]
+    jacobi = slide["jacobi"]
+    h = jacobi["time"][1] - jacobi["time"][0]
+    early = oms["time"] <= 30.0
+    index = np.rint(oms["time"][early] / h).astype(int)
+    np.testing.assert_allclose(jacobi["time"][index], oms["time"][early], atol=1e-9)
+    for key in ("DrillString.tool_face", "DrillString.wob", "DrillString.block_velocity",
+                "DrillString.top_drive_speed", "DrillString.top_drive_angle"):
+        scale = max(float(np.ptp(jacobi[key])), 1e-12)
+        diff = np.max(np.abs(oms[key][early] - jacobi[key][index]))
+        assert diff <= 1e-8 * scale, (key, diff, scale)
     tf_oms, wob_oms = oms["DrillString.tool_face"][-1], oms["DrillString.wob"][-1]
     rotary = oms_and_drillsim["rotary_step.ssp"]
     rpm_oms = rotary["oms"]["DrillString.top_drive_speed"][-1] / RPM
@@ -371,8 +390,8 @@ def test_omsimulator_ends_where_drillsim_cosim_ends(oms_and_drillsim):
               f"{rotary['oms']['time'][-1]:g} s: top drive {rpm_oms:.6f} / {rpm_ours:.6f} rpm")
         tf_diff = abs((tf_oms - tf_ours + 180.0) % 360.0 - 180.0)
         if method == "jacobi":
-            assert tf_diff < 1e-6
-            assert wob_oms == pytest.approx(wob_ours, rel=1e-6)
+            assert tf_diff < 0.01
+            assert wob_oms == pytest.approx(wob_ours, rel=1e-4)
             assert rpm_oms == pytest.approx(rpm_ours, rel=1e-6)
         else:
             assert tf_diff < 0.5
