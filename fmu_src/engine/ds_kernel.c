@@ -91,102 +91,117 @@ static double row_times(size_t n, const double *diag, const double *off, const d
     return s;
 }
 
-void ds_effective_rhs(size_t n, const double *force, const double *md, const double *mo,
-                      const double *cd, const double *co_, const double *u, const double *v,
-                      const double *a, const double *co, double *out, double *pm, double *pc)
+/* F_eff = F + M(a0 u + a2 v + a3 a) + C(a1 u + a4 v + a5 a), tridiagonal M and C (pm, pc
+ * work arrays); F is force[i] (zero when force is NULL) plus f0_add at node 0. The ends are
+ * peeled so that the interior loop has no branch; the sums are in the same order. */
+void ds_effective_rhs(size_t n, const double *force, double f0_add, const double *md,
+                      const double *mo, const double *cd, const double *co_, const double *u,
+                      const double *v, const double *a, const double *co, double *out,
+                      double *pm, double *pc)
 {
     const double a0 = co[0], a1 = co[1], a2 = co[2], a3 = co[3], a4 = co[4], a5 = co[5];
     for (size_t i = 0; i < n; i++) {
         pm[i] = a0 * u[i] + a2 * v[i] + a3 * a[i];
         pc[i] = a1 * u[i] + a4 * v[i] + a5 * a[i];
     }
-    for (size_t i = 0; i < n; i++) {
-        double s = force[i] + md[i] * pm[i] + cd[i] * pc[i];
-        if (i > 0)
-            s += mo[i - 1] * pm[i - 1] + co_[i - 1] * pc[i - 1];
-        if (i < n - 1)
-            s += mo[i] * pm[i + 1] + co_[i] * pc[i + 1];
-        out[i] = s;
+    const size_t last = n - 1;
+    double f = (force ? force[0] : 0.0) + f0_add;
+    double s0 = f + md[0] * pm[0] + cd[0] * pc[0];
+    if (n > 1)
+        s0 += mo[0] * pm[1] + co_[0] * pc[1];
+    out[0] = s0;
+    if (n < 2)
+        return;
+    if (force) {
+        for (size_t i = 1; i < last; i++)
+            out[i] = force[i] + md[i] * pm[i] + cd[i] * pc[i] +
+                     (mo[i - 1] * pm[i - 1] + co_[i - 1] * pc[i - 1]) +
+                     (mo[i] * pm[i + 1] + co_[i] * pc[i + 1]);
+    } else {
+        for (size_t i = 1; i < last; i++)
+            out[i] = 0.0 + md[i] * pm[i] + cd[i] * pc[i] +
+                     (mo[i - 1] * pm[i - 1] + co_[i - 1] * pc[i - 1]) +
+                     (mo[i] * pm[i + 1] + co_[i] * pc[i + 1]);
     }
+    out[last] = (force ? force[last] : 0.0) + md[last] * pm[last] + cd[last] * pc[last] +
+                (mo[last - 1] * pm[last - 1] + co_[last - 1] * pc[last - 1]);
 }
 
-/* Block-Thomas solve: per node the 2x2 block [[K_eff,a + t11, t12], [t12, K_eff,t + t22]],
- * diagonal off-blocks, the rows of fixed DOFs replaced by x = rhs. */
-static void solve_blocks(size_t n, const double *ead, const double *eao, const double *etd,
-                         const double *eto, double extra_last_a, const double *t11,
-                         const double *t12, const double *t22, const double *fixa,
-                         const double *fixt, const double *ba, const double *bt, double *xa,
-                         double *xt, double *x11, double *x12, double *x21, double *x22,
-                         double *y1, double *y2)
+/* One forward step of the block-Thomas solve at node i (la, ua_, lt, ut_: the node's lower and
+ * upper couplings, zero where a DOF is fixed or at an end; first: node 0, no elimination). The
+ * carried factors p, q of the previous node in, this node's out. */
+static inline void block_forward(int first, int fa, int ft, double la, double ua_, double lt,
+                                 double ut_, double d11, double t12, double d22, double r1,
+                                 double r2, double *p, double *q, double *x11, double *x12,
+                                 double *x21, double *x22, double *y1, double *y2)
 {
-    double p11 = 0.0, p12 = 0.0, p21 = 0.0, p22 = 0.0, q1 = 0.0, q2 = 0.0;
-    for (size_t i = 0; i < n; i++) {
-        double la, a11, a12, ua_, lt, a21, a22, ut_;
-        if (fixa[i] != 0.0) {
-            la = 0.0;
-            a11 = 1.0;
-            a12 = 0.0;
-            ua_ = 0.0;
-        } else {
-            la = i > 0 ? eao[i - 1] : 0.0;
-            a11 = ead[i] + t11[i] + (i == n - 1 ? extra_last_a : 0.0);
-            a12 = t12[i];
-            ua_ = i < n - 1 ? eao[i] : 0.0;
-        }
-        if (fixt[i] != 0.0) {
-            lt = 0.0;
-            a21 = 0.0;
-            a22 = 1.0;
-            ut_ = 0.0;
-        } else {
-            lt = i > 0 ? eto[i - 1] : 0.0;
-            a21 = t12[i];
-            a22 = etd[i] + t22[i];
-            ut_ = i < n - 1 ? eto[i] : 0.0;
-        }
-        double r1 = ba[i];
-        double r2 = bt[i];
-        if (fixa[i] != 0.0 && fixt[i] != 0.0) {
-            p11 = p12 = p21 = p22 = 0.0;
-            q1 = r1;
-            q2 = r2;
-            x11[i] = 0.0;
-            x12[i] = 0.0;
-            x21[i] = 0.0;
-            x22[i] = 0.0;
-            y1[i] = q1;
-            y2[i] = q2;
-            continue;
-        }
-        if (i > 0) {
-            a11 -= la * p11;
-            a12 -= la * p12;
-            a21 -= lt * p21;
-            a22 -= lt * p22;
-            r1 -= la * q1;
-            r2 -= lt * q2;
-        }
-        double det = a11 * a22 - a12 * a21;
-        double i11 = a22 / det;
-        double i12 = -a12 / det;
-        double i21 = -a21 / det;
-        double i22 = a11 / det;
-        p11 = i11 * ua_;
-        p12 = i12 * ut_;
-        p21 = i21 * ua_;
-        p22 = i22 * ut_;
-        q1 = i11 * r1 + i12 * r2;
-        q2 = i21 * r1 + i22 * r2;
-        x11[i] = p11;
-        x12[i] = p12;
-        x21[i] = p21;
-        x22[i] = p22;
-        y1[i] = q1;
-        y2[i] = q2;
+    double a11, a12, a21, a22;
+    if (fa) {
+        a11 = 1.0;
+        a12 = 0.0;
+    } else {
+        a11 = d11;
+        a12 = t12;
     }
-    xa[n - 1] = y1[n - 1];
-    xt[n - 1] = y2[n - 1];
-    for (size_t k = n - 1; k-- > 0;) {
+    if (ft) {
+        a21 = 0.0;
+        a22 = 1.0;
+    } else {
+        a21 = t12;
+        a22 = d22;
+    }
+    if (fa && ft) {
+        p[0] = p[1] = p[2] = p[3] = 0.0;
+        q[0] = r1;
+        q[1] = r2;
+        *x11 = 0.0;
+        *x12 = 0.0;
+        *x21 = 0.0;
+        *x22 = 0.0;
+        *y1 = r1;
+        *y2 = r2;
+        return;
+    }
+    if (!first) {
+        a11 -= la * p[0];
+        a12 -= la * p[1];
+        a21 -= lt * p[2];
+        a22 -= lt * p[3];
+        r1 -= la * q[0];
+        r2 -= lt * q[1];
+    }
+    /* four divisions, not one reciprocal: this chain bounds the sweep, and a multiply by
+     * 1/det on it is slower where the divider is pipelined */
+    double det = a11 * a22 - a12 * a21;
+    double i11 = a22 / det;
+    double i12 = -a12 / det;
+    double i21 = -a21 / det;
+    double i22 = a11 / det;
+    p[0] = i11 * ua_;
+    p[1] = i12 * ut_;
+    p[2] = i21 * ua_;
+    p[3] = i22 * ut_;
+    q[0] = i11 * r1 + i12 * r2;
+    q[1] = i21 * r1 + i22 * r2;
+    *x11 = p[0];
+    *x12 = p[1];
+    *x21 = p[2];
+    *x22 = p[3];
+    *y1 = q[0];
+    *y2 = q[1];
+}
+
+/* Back substitution of the block-Thomas solve (the factors of block_forward). The blocks are
+ * [[K_eff,a + t11, t12], [t12, K_eff,t + t22]] per node, diagonal off-blocks, the rows of
+ * fixed DOFs replaced by x = rhs. */
+static void block_backward(size_t n, const double *x11, const double *x12, const double *x21,
+                           const double *x22, const double *y1, const double *y2, double *xa,
+                           double *xt)
+{
+    const size_t last = n - 1;
+    xa[last] = y1[last];
+    xt[last] = y2[last];
+    for (size_t k = last; k-- > 0;) {
         xa[k] = y1[k] - x11[k] * xa[k + 1] - x12[k] * xt[k + 1];
         xt[k] = y2[k] - x21[k] * xa[k + 1] - x22[k] * xt[k + 1];
     }
@@ -296,7 +311,7 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
     const ds_work *w = &s->w;
     double *ra = w->ra, *rt = w->rt, *ba = w->ba, *bt = w->bt;
     double *una = w->una, *unt = w->unt, *vna = w->vna, *vnt = w->vnt;
-    double *dp = w->dp, *tens = w->tens, *fn = w->fn, *cap = w->cap, *fk = w->fk;
+    double *dp = w->dp, *fn = w->fn, *cap = w->cap, *fk = w->fk;
     double *fra = w->fra, *frt = w->frt, *fixa = w->fixa, *fixt = w->fixt;
     double *t11 = w->t11, *t12 = w->t12, *t22 = w->t22;
     double *x11 = w->x11, *x12 = w->x12, *x21 = w->x21, *x22 = w->x22;
@@ -312,11 +327,22 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
         double hole = sc[S_HOLE];
         double wob = sc[S_WOB];
         /* normal forces and friction capacities from the tension at the start of the step */
-        for (size_t e = 0; e + 1 < n; e++)
-            tens[e] = ka[e] * (ua[e + 1] - ua[e]);
-        ds_node_normal_forces(n - 1, tens, d_azi, d_inc, sin_inc, weight, fn);
+        {   /* as ds_node_normal_forces on the tensions, each node's sum in the same order */
+            double f_prev = 0.0;
+            for (size_t e = 0; e + 1 < n; e++) {
+                double tension = ka[e] * (ua[e + 1] - ua[e]);
+                double f = 0.5 * ds_normal_force(tension, d_azi[e], d_inc[e], sin_inc[e],
+                                                 weight[e]);
+                fn[e] = f_prev + f;
+                cap[e] = mu_s[e] * fn[e];
+                f_prev = 0.0 + f;
+            }
+            fn[last] = f_prev;
+            cap[last] = mu_s[last] * fn[last];
+        }
+        int any_cap = 0;
         for (size_t i = 0; i < n; i++)
-            cap[i] = mu_s[i] * fn[i];
+            any_cap |= cap[i] > 0.0;
         /* bit torque from the WOB at the start of the step */
         double tob_demand = ds_torque_on_bit(mu_b, wob, d_bit);
         double motor_torque = 0.0;
@@ -327,14 +353,8 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
         else
             bit_cap = tob_demand;
         /* effective right-hand sides (external loads, no friction yet) */
-        for (size_t i = 0; i < n; i++) {
-            ba[i] = grav[i];
-            bt[i] = 0.0;
-        }
-        ba[0] -= hook_n;
-        bt[0] += torque_nm;
-        ds_effective_rhs(n, ba, mad, mao, cad, cao, ua, va, aa, co, ra, x11, x12);
-        ds_effective_rhs(n, bt, mtd, mto, ctd, cto, ut, vt, at, co, rt, x11, x12);
+        ds_effective_rhs(n, grav, -hook_n, mad, mao, cad, cao, ua, va, aa, co, ra, x11, x12);
+        ds_effective_rhs(n, NULL, torque_nm, mtd, mto, ctd, cto, ut, vt, at, co, rt, x11, x12);
         int contact = sc[S_CONTACT] > 0.5;
         int bit_stick = sc[S_BIT_STICK] > 0.5;
         if (bit_cap <= 0.0)
@@ -372,17 +392,20 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
         }
         int converged = 0;
         long long it = 0;
+        double nonfinite = 0.0;
         while (it < max_iter) {
             it += 1;
-            /* assemble the constrained, linearised system */
-            int any_fix = 0;
+            /* assemble the constrained, linearised system (fused with the forward sweep of
+             * the block solve when there is friction: node by node, the same arithmetic) */
+            const int any_fix = any_cap || bit_cap > 0.0;
+            const double extra_last_a = contact ? k_contact : 0.0;
+            double p[4] = {0.0, 0.0, 0.0, 0.0}, q[2] = {0.0, 0.0};
             for (size_t i = 0; i < n; i++) {
                 ba[i] = ra[i];
                 bt[i] = rt[i];
                 fixa[i] = 0.0;
                 fixt[i] = 0.0;
                 if (cap[i] > 0.0) {
-                    any_fix = 1;
                     if (stick[i] != 0) {
                         fixa[i] = 1.0;
                         ba[i] = ua[i] + (a4 * va[i] + a5 * aa[i]) / a1;
@@ -394,28 +417,39 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
                         double pa = a1 * ua[i] + a4 * va[i] + a5 * aa[i];
                         double pt = a1 * ut[i] + a4 * vt[i] + a5 * at[i];
                         ba[i] += fk[i] * fda[i] + (t11[i] * pa + t12[i] * pt) / a1;
-                        bt[i] += fk[i] * radius[i] * fdt[i] + (t12[i] * pa + t22[i] * pt) / a1;
+                        bt[i] += fk[i] * radius[i] * fdt[i] +
+                                 (t12[i] * pa + t22[i] * pt) / a1;
                     }
                 }
-            }
-            if (fixt[last] == 0.0)
-                bt[last] -= motor_torque; /* the stator's reaction, from this iterate's WOB */
-            if (bit_cap > 0.0) {
-                any_fix = 1;
-                if (bit_stick) {
-                    if (fixt[last] == 0.0) {
-                        fixt[last] = 1.0;
-                        bt[last] = ut[last] + (a4 * vt[last] + a5 * at[last]) / a1;
+                if (i == last) {
+                    if (fixt[last] == 0.0)
+                        bt[last] -= motor_torque; /* the stator's reaction, this iterate's WOB */
+                    if (bit_cap > 0.0) {
+                        if (bit_stick) {
+                            if (fixt[last] == 0.0) {
+                                fixt[last] = 1.0;
+                                bt[last] = ut[last] + (a4 * vt[last] + a5 * at[last]) / a1;
+                            }
+                        } else {
+                            bt[last] += bit_cap * bit_sign;
+                        }
                     }
-                } else {
-                    bt[last] += bit_cap * bit_sign;
+                    if (contact && fixa[last] == 0.0)
+                        ba[last] += k_contact * (hole - md_ref_bit);
+                }
+                if (any_fix) {
+                    const int fa = fixa[i] != 0.0, ft = fixt[i] != 0.0;
+                    block_forward(i == 0, fa, ft, fa || i == 0 ? 0.0 : eao[i - 1],
+                                  fa || i == last ? 0.0 : eao[i],
+                                  ft || i == 0 ? 0.0 : eto[i - 1],
+                                  ft || i == last ? 0.0 : eto[i],
+                                  ead[i] + t11[i] + (i == last ? extra_last_a : 0.0), t12[i],
+                                  etd[i] + t22[i], ba[i], bt[i], p, q, x11 + i, x12 + i,
+                                  x21 + i, x22 + i, y1 + i, y2 + i);
                 }
             }
-            if (contact && fixa[last] == 0.0)
-                ba[last] += k_contact * (hole - md_ref_bit);
             if (any_fix) {
-                solve_blocks(n, ead, eao, etd, eto, contact ? k_contact : 0.0, t11, t12, t22,
-                             fixa, fixt, ba, bt, una, unt, x11, x12, x21, x22, y1, y2);
+                block_backward(n, x11, x12, x21, x22, y1, y2, una, unt);
             } else {
                 double last_inv = last_plain_inv;
                 if (contact)
@@ -423,13 +457,15 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
                 ds_solve_factored(n, eao, ea_ipiv, ea_cp, last_inv, ba, una, dp);
                 ds_solve_factored(n, eto, et_ipiv, et_cp, et_ipiv[last], bt, unt, dp);
             }
+            /* the velocities of this iterate, and the check of the active set and the slip
+             * linearisation (one pass) */
+            int changed = 0;
+            nonfinite = 0.0;
             for (size_t i = 0; i < n; i++) {
                 vna[i] = a1 * (una[i] - ua[i]) - a4 * va[i] - a5 * aa[i];
                 vnt[i] = a1 * (unt[i] - ut[i]) - a4 * vt[i] - a5 * at[i];
-            }
-            /* check the active set and the slip linearisation */
-            int changed = 0;
-            for (size_t i = 0; i < n; i++) {
+                /* x - x is NaN exactly when x is not finite: a NaN sum flags the iterate */
+                nonfinite += (una[i] - una[i]) + (unt[i] - unt[i]);
                 if (cap[i] <= 0.0) {
                     fra[i] = 0.0;
                     frt[i] = 0.0;
@@ -575,12 +611,16 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
                 break;
             }
         }
-        /* accept the step */
+        /* accept the step (none if any of the iterate is not finite) */
+        if (it == 0) {
+            for (size_t i = 0; i < n; i++)
+                nonfinite += (una[i] - una[i]) + (unt[i] - unt[i]);
+        }
+        if (nonfinite != 0.0)
+            return 1;
         for (size_t i = 0; i < n; i++) {
             double ana = a0 * (una[i] - ua[i]) - a2 * va[i] - a3 * aa[i];
             double ant = a0 * (unt[i] - ut[i]) - a2 * vt[i] - a3 * at[i];
-            if (!(isfinite(una[i]) && isfinite(unt[i])))
-                return 1;
             ua[i] = una[i];
             ut[i] = unt[i];
             if (fixa[i] != 0.0) {

@@ -170,9 +170,10 @@ void ds_solve_factored(size_t n, const double *off, const double *inv_piv, const
                        double last_pivot_inv, const double *rhs, double *x, double *dp);
 void ds_solve_masked(size_t n, const double *diag, const double *off, double extra_last,
                      const double *fixed, const double *rhs, double *x, double *cp, double *dp);
-void ds_effective_rhs(size_t n, const double *force, const double *md, const double *mo,
-                      const double *cd, const double *co_, const double *u, const double *v,
-                      const double *a, const double *co, double *out, double *pm, double *pc);
+void ds_effective_rhs(size_t n, const double *force, double f0_add, const double *md,
+                      const double *mo, const double *cd, const double *co_, const double *u,
+                      const double *v, const double *a, const double *co, double *out,
+                      double *pm, double *pc);
 double ds_torque_on_bit(double aggressiveness, double wob_n, double bit_diameter_m);
 double ds_cutting_rate(double bit_speed_rad_s, double tob_nm, double bit_area_m2,
                        double compressive_strength_pa);
