@@ -33,8 +33,8 @@ static ds_sim *sim_alloc(const ds_model *m)
         return NULL;
     s->model = m;
     s->n = n;
-    size_t per = 9 + 5 + 10 + 27 + 8 * DS_FACTOR_CACHE + 8 * 4;
-    s->block_len = per * n;
+    size_t per = 9 + 5 + 10 + 27 + 8 * DS_FACTOR_CACHE + 8 * 4 + 5;
+    s->block_len = per * n + 2; /* energy_val holds 2 */
     s->block = (double *)calloc(s->block_len, sizeof(double));
     s->iblock_len = 5 * n;
     s->iblock = (int8_t *)calloc(s->iblock_len, 1);
@@ -78,6 +78,10 @@ static ds_sim *sim_alloc(const ds_model *m)
             carve(sp[j], &c, n);
         sn->stick = s->iblock + (size_t)(k + 1) * n;
     }
+    double **en[] = {&s->energy_ua, &s->energy_va, &s->energy_ut, &s->energy_vt,
+                     &s->energy_val};
+    for (size_t k = 0; k < 5; k++)
+        carve(en[k], &c, n);
     s->stick = s->iblock;
     return s;
 }
@@ -423,8 +427,22 @@ static int check(ds_sim *s, int k, const loads_t *L, double duration, char *buf,
     const ds_model *m = s->model;
     const ds_snapshot *st = &s->snap[k];
     size_t n = s->n;
-    double twice0 = twice_energy(m, st->ua, st->va, st->ut, st->vt);
+    size_t b = n * sizeof(double);
+    double twice0;
+    /* the start is mostly where the last check ended: its energy then is known */
+    if (s->energy_val[1] == 1.0 && memcmp(st->ua, s->energy_ua, b) == 0 &&
+        memcmp(st->va, s->energy_va, b) == 0 && memcmp(st->ut, s->energy_ut, b) == 0 &&
+        memcmp(st->vt, s->energy_vt, b) == 0)
+        twice0 = s->energy_val[0];
+    else
+        twice0 = twice_energy(m, st->ua, st->va, st->ut, st->vt);
     double twice1 = twice_energy(m, s->ua, s->va, s->ut, s->vt);
+    memcpy(s->energy_ua, s->ua, b);
+    memcpy(s->energy_va, s->va, b);
+    memcpy(s->energy_ut, s->ut, b);
+    memcpy(s->energy_vt, s->vt, b);
+    s->energy_val[0] = twice1;
+    s->energy_val[1] = 1.0;
     double w_grav = 0.0;
     for (size_t i = 0; i < n; i++)
         w_grav += s->grav[i] * (s->ua[i] - st->ua[i]);

@@ -157,6 +157,10 @@ struct ds_sim {
     ds_work w;
     ds_factor fac[DS_FACTOR_CACHE];
     ds_snapshot snap[4]; /* start, before (replay), before and penultimate (unsupported) */
+    /* the energy guard's last result: twice the string's energy [J] (energy_val[0], valid
+     * when energy_val[1] is 1) of the state (ua, va, ut, vt) copied beside it; the next call
+     * starts from that state and reuses it (in the block: clones and copies carry it) */
+    double *energy_ua, *energy_va, *energy_ut, *energy_vt, *energy_val;
     /* warnings (not part of the state) */
     char warn[DS_WARN_QUEUE][DS_WARN_LEN];
     int warn_head, warn_count;
