@@ -108,3 +108,25 @@ def test_bad_input_names_the_column(tmp_path):
     bad.write_text("time_s,wob_lbf\n0,1\n1,2\n")
     with pytest.raises(DrillsimError, match="tool_face_deg"):
         load_run_columns(bad)
+
+
+def test_a_cosim_csv_whose_set_point_is_off_by_the_boolean_port(tmp_path):
+    """The Schedule block holds its set point while ``tool_face_active`` is 0 (no NaN on a
+    port): those rows count as no set point, as the NaN rows of a run do."""
+    tr = _trace()
+    off = ~np.isfinite(tr["tool_face_setpoint_deg"])
+    assert off.any() and not off.all()
+    held = np.where(off, 0.0, tr["tool_face_setpoint_deg"])
+    si = {"time": tr["time_s"], "DrillString.tool_face": tr["tool_face_deg"],
+          "Schedule.tool_face_setpoint": held, "Schedule.tool_face_active": (~off) * 1.0,
+          "DrillString.wob": tr["wob_lbf"] * 4.4482216152605,
+          "DrillString.top_drive_speed": tr["top_drive_rpm"] * math.pi / 30.0,
+          "DrillString.hole_depth": tr["hole_depth_ft"] * 0.3048,
+          "ToolFaceController.top_drive_speed_setpoint":
+              tr["top_drive_rpm_setpoint"] * math.pi / 30.0}
+    rows = [{c: float(si[c][i]) for c in si} for i in range(len(si["time"]))]
+    write_csv(tmp_path / "cosim.csv", rows, list(si), precision=12)
+    k = kpis_from_columns(load_run_columns(tmp_path / "cosim.csv"))
+    direct = kpis_from_columns(tr)
+    for a, b in zip(k.as_dict().values(), direct.as_dict().values(), strict=True):
+        assert a == pytest.approx(b, rel=1e-6, abs=1e-6, nan_ok=True)

@@ -201,6 +201,11 @@ def load_run_columns(path: str | Path) -> dict[str, np.ndarray]:
             raise DrillsimError(f"no column {name!r} (or a cosim column ending in "
                                 f"{cosim_names[-1]!r})", str(path), "header")
         out[name] = data[:, header.index(match)] * factor
+    # a cosim result: the Schedule's set point holds while tool_face_active is 0 ("off")
+    active = [h for h in header if h.endswith(".tool_face_active")]
+    if active and "tool_face_setpoint_deg" not in header:
+        off = data[:, header.index(active[0])] < 0.5
+        out["tool_face_setpoint_deg"] = np.where(off, np.nan, out["tool_face_setpoint_deg"])
     return out
 
 
