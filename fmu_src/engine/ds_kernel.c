@@ -316,6 +316,8 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
     double *t11 = w->t11, *t12 = w->t12, *t22 = w->t22;
     double *x11 = w->x11, *x12 = w->x12, *x21 = w->x21, *x22 = w->x22;
     double *y1 = w->y1, *y2 = w->y2;
+    double *sp_va = w->sp_va, *sp_vt = w->sp_vt, *sp_muk = w->sp_muk, *sp_mus = w->sp_mus;
+    double *sp_vs = w->sp_vs, *sp_speed = w->sp_speed, *sp_mu = w->sp_mu;
     const double last_plain_inv = ea_ipiv[last];
     /* direction tolerance of the slip iteration; contact speeds below v_eps are round-off;
      * v_floor caps the Newton damping of a node just released */
@@ -368,8 +370,17 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
             if (cap[i] > 0.0 && stick[i] == 0) {
                 double wa = va[i];
                 double wt = radius[i] * vt[i];
-                double speed = sqrt(wa * wa + wt * wt);
-                fk[i] = ds_stribeck_mu(mu_k[i], mu_s[i], speed, v_s) * fn[i];
+                double speed, mu;
+                if (va[i] == sp_va[i] && vt[i] == sp_vt[i] && mu_k[i] == sp_muk[i] &&
+                    mu_s[i] == sp_mus[i] && v_s == sp_vs[i]) {
+                    /* the last check's numbers of these very inputs (the same as here) */
+                    speed = sp_speed[i];
+                    mu = sp_mu[i];
+                } else {
+                    speed = sqrt(wa * wa + wt * wt);
+                    mu = ds_stribeck_mu(mu_k[i], mu_s[i], speed, v_s);
+                }
+                fk[i] = mu * fn[i];
                 if (speed > v_eps) {
                     fda[i] = -wa / speed;
                     fdt[i] = -wt / speed;
@@ -512,6 +523,7 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
                     double wa = vna[i];
                     double wt = r * vnt[i];
                     double speed = sqrt(wa * wa + wt * wt);
+                    sp_va[i] = NAN; /* kept below when the Stribeck coefficient is had */
                     fra[i] = fk[i] * fda[i];
                     frt[i] = fk[i] * r * fdt[i];
                     if (wa * fda[i] + wt * fdt[i] > v_eps) {
@@ -523,7 +535,15 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
                     } else if (speed > v_eps) {
                         double nda = -wa / speed;
                         double ndt = -wt / speed;
-                        double fnew = ds_stribeck_mu(mu_k[i], mu_s[i], speed, v_s) * fn[i];
+                        double mu = ds_stribeck_mu(mu_k[i], mu_s[i], speed, v_s);
+                        double fnew = mu * fn[i];
+                        sp_va[i] = vna[i];
+                        sp_vt[i] = vnt[i];
+                        sp_muk[i] = mu_k[i];
+                        sp_mus[i] = mu_s[i];
+                        sp_vs[i] = v_s;
+                        sp_speed[i] = speed;
+                        sp_mu[i] = mu;
                         /* the velocity a1 (u+ - u) - ... carries the round-off of u: a
                          * direction is not asked to be finer than that */
                         double v_noise = 64.0 * 2.2e-16 * a1 *

@@ -33,7 +33,7 @@ static ds_sim *sim_alloc(const ds_model *m)
         return NULL;
     s->model = m;
     s->n = n;
-    size_t per = 9 + 5 + 10 + 27 + 8 * DS_FACTOR_CACHE + 8 * 4 + 5;
+    size_t per = 9 + 5 + 10 + 27 + 7 + 8 * DS_FACTOR_CACHE + 8 * 4 + 5;
     s->block_len = per * n + 2; /* energy_val holds 2 */
     s->block = (double *)calloc(s->block_len, sizeof(double));
     s->iblock_len = 5 * n;
@@ -63,6 +63,12 @@ static ds_sim *sim_alloc(const ds_model *m)
                      &w->y1, &w->y2, &s->md_tmp};
     for (size_t k = 0; k < 27; k++)
         carve(wk[k], &c, n);
+    double **sp[] = {&w->sp_va, &w->sp_vt, &w->sp_muk, &w->sp_mus, &w->sp_vs, &w->sp_speed,
+                     &w->sp_mu};
+    for (size_t k = 0; k < 7; k++)
+        carve(sp[k], &c, n);
+    for (size_t i = 0; i < n; i++)
+        w->sp_va[i] = NAN; /* nothing kept yet */
     for (int f = 0; f < DS_FACTOR_CACHE; f++) {
         ds_factor *fa = &s->fac[f];
         double **fp[] = {&fa->ead, &fa->eao, &fa->etd, &fa->eto, &fa->ea_ipiv, &fa->ea_cp,

@@ -122,6 +122,10 @@ typedef struct {
 typedef struct {
     double *ra, *rt, *ba, *bt, *una, *unt, *vna, *vnt, *cp, *dp, *tens, *fn, *cap, *fk;
     double *fra, *frt, *fixa, *fixt, *t11, *t12, *t22, *x11, *x12, *x21, *x22, *y1, *y2;
+    /* a slip node's contact speed [m/s] and Stribeck coefficient from the kernel's last check,
+     * keyed by what they are of (va, vt, mu_k, mu_s, v_s; sp_va NaN: none): the start of the
+     * next step reuses them when its inputs are these (a cache: no kernel.py row) */
+    double *sp_va, *sp_vt, *sp_muk, *sp_mus, *sp_vs, *sp_speed, *sp_mu;
 } ds_work;
 
 /* plain-data part of a simulation (copied whole by clone/copy_from) */
