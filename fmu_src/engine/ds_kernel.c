@@ -371,9 +371,10 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
                 double wa = va[i];
                 double wt = radius[i] * vt[i];
                 double speed, mu;
-                if (va[i] == sp_va[i] && vt[i] == sp_vt[i] && mu_k[i] == sp_muk[i] &&
-                    mu_s[i] == sp_mus[i] && v_s == sp_vs[i]) {
-                    /* the last check's numbers of these very inputs (the same as here) */
+                if (mu_s[i] != mu_k[i] && va[i] == sp_va[i] && vt[i] == sp_vt[i] &&
+                    mu_k[i] == sp_muk[i] && mu_s[i] == sp_mus[i] && v_s == sp_vs[i]) {
+                    /* the last check's numbers of these very inputs (the same as here; kept
+                     * only where the Stribeck coefficient costs an exp) */
                     speed = sp_speed[i];
                     mu = sp_mu[i];
                 } else {
@@ -523,7 +524,6 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
                     double wa = vna[i];
                     double wt = r * vnt[i];
                     double speed = sqrt(wa * wa + wt * wt);
-                    sp_va[i] = NAN; /* kept below when the Stribeck coefficient is had */
                     fra[i] = fk[i] * fda[i];
                     frt[i] = fk[i] * r * fdt[i];
                     if (wa * fda[i] + wt * fdt[i] > v_eps) {
@@ -537,13 +537,15 @@ int ds_advance(ds_sim *s, long long n_steps, const ds_factor *fac, double hook_n
                         double ndt = -wt / speed;
                         double mu = ds_stribeck_mu(mu_k[i], mu_s[i], speed, v_s);
                         double fnew = mu * fn[i];
-                        sp_va[i] = vna[i];
-                        sp_vt[i] = vnt[i];
-                        sp_muk[i] = mu_k[i];
-                        sp_mus[i] = mu_s[i];
-                        sp_vs[i] = v_s;
-                        sp_speed[i] = speed;
-                        sp_mu[i] = mu;
+                        if (mu_s[i] != mu_k[i]) { /* kept for the next step's start */
+                            sp_va[i] = vna[i];
+                            sp_vt[i] = vnt[i];
+                            sp_muk[i] = mu_k[i];
+                            sp_mus[i] = mu_s[i];
+                            sp_vs[i] = v_s;
+                            sp_speed[i] = speed;
+                            sp_mu[i] = mu;
+                        }
                         /* the velocity a1 (u+ - u) - ... carries the round-off of u: a
                          * direction is not asked to be finer than that */
                         double v_noise = 64.0 * 2.2e-16 * a1 *
