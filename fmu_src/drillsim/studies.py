@@ -767,6 +767,7 @@ from .rocking_study import study_rocking  # noqa: E402 (imports Report from here
 from .slide_study import study_slide_control  # noqa: E402 (imports Report from here when run)
 from .studies_lumped import study_lumped  # noqa: E402 (imports Report and helpers from here)
 from .table52 import study_table52  # noqa: E402 (imports Report from here when run)
+from .tau_map import study_tau_map  # noqa: E402 (imports Report from here when run)
 
 STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "static": study_static,
@@ -782,6 +783,7 @@ STUDIES: dict[str, Callable[[Path, Context], Report]] = {
     "rocking": study_rocking,
     "slide_control": study_slide_control,
     "table52": study_table52,
+    "tau_map": study_tau_map,
 }
 
 
