@@ -77,15 +77,10 @@ def test_hold_shorter_than_60_s_before_a_new_set_point_does_not_count():
     assert math.isnan(k.time_to_orient_s)
 
 
-def test_kpis_from_a_run_csv_and_a_cosim_csv(tmp_path):
-    tr = _trace()
-    cols = list(tr)
-    rows = [{c: float(tr[c][i]) for c in cols} for i in range(len(tr["time_s"]))]
-    write_csv(tmp_path / "run.csv", rows, cols)
-    direct = kpis_from_columns(tr)
-    assert kpis_from_columns(load_run_columns(tmp_path / "run.csv")) == direct
+def _cosim_csv(tmp_path, tr, setpoint_columns):
+    """A ``drillsim cosim`` result (SI ``COMPONENT.variable`` columns) of the trace ``tr``."""
     si = {"time": tr["time_s"], "DrillString.tool_face": tr["tool_face_deg"],
-          "ToolFaceController.tool_face_setpoint": tr["tool_face_setpoint_deg"],
+          **setpoint_columns,
           "DrillString.wob": tr["wob_lbf"] * 4.4482216152605,
           "DrillString.top_drive_speed": tr["top_drive_rpm"] * math.pi / 30.0,
           "DrillString.hole_depth": tr["hole_depth_ft"] * 0.3048,
@@ -93,7 +88,18 @@ def test_kpis_from_a_run_csv_and_a_cosim_csv(tmp_path):
               tr["top_drive_rpm_setpoint"] * math.pi / 30.0}
     rows = [{c: float(si[c][i]) for c in si} for i in range(len(si["time"]))]
     write_csv(tmp_path / "cosim.csv", rows, list(si), precision=12)
-    k = kpis_from_columns(load_run_columns(tmp_path / "cosim.csv"))
+    return tmp_path / "cosim.csv"
+
+
+def test_kpis_from_a_run_csv_and_a_cosim_csv(tmp_path):
+    tr = _trace()
+    cols = list(tr)
+    rows = [{c: float(tr[c][i]) for c in cols} for i in range(len(tr["time_s"]))]
+    write_csv(tmp_path / "run.csv", rows, cols)
+    direct = kpis_from_columns(tr)
+    assert kpis_from_columns(load_run_columns(tmp_path / "run.csv")) == direct
+    setpoint = {"ToolFaceController.tool_face_setpoint": tr["tool_face_setpoint_deg"]}
+    k = kpis_from_columns(load_run_columns(_cosim_csv(tmp_path, tr, setpoint)))
     for a, b in zip(k.as_dict().values(), direct.as_dict().values(), strict=True):
         assert a == pytest.approx(b, rel=1e-6, abs=1e-6)
 
@@ -117,16 +123,8 @@ def test_a_cosim_csv_whose_set_point_is_off_by_the_boolean_port(tmp_path):
     off = ~np.isfinite(tr["tool_face_setpoint_deg"])
     assert off.any() and not off.all()
     held = np.where(off, 0.0, tr["tool_face_setpoint_deg"])
-    si = {"time": tr["time_s"], "DrillString.tool_face": tr["tool_face_deg"],
-          "Schedule.tool_face_setpoint": held, "Schedule.tool_face_active": (~off) * 1.0,
-          "DrillString.wob": tr["wob_lbf"] * 4.4482216152605,
-          "DrillString.top_drive_speed": tr["top_drive_rpm"] * math.pi / 30.0,
-          "DrillString.hole_depth": tr["hole_depth_ft"] * 0.3048,
-          "ToolFaceController.top_drive_speed_setpoint":
-              tr["top_drive_rpm_setpoint"] * math.pi / 30.0}
-    rows = [{c: float(si[c][i]) for c in si} for i in range(len(si["time"]))]
-    write_csv(tmp_path / "cosim.csv", rows, list(si), precision=12)
-    k = kpis_from_columns(load_run_columns(tmp_path / "cosim.csv"))
+    setpoint = {"Schedule.tool_face_setpoint": held, "Schedule.tool_face_active": (~off) * 1.0}
+    k = kpis_from_columns(load_run_columns(_cosim_csv(tmp_path, tr, setpoint)))
     direct = kpis_from_columns(tr)
     for a, b in zip(k.as_dict().values(), direct.as_dict().values(), strict=True):
         assert a == pytest.approx(b, rel=1e-6, abs=1e-6, nan_ok=True)
