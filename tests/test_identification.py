@@ -137,3 +137,25 @@ def test_on_bottom_step_test_reports_an_invalid_run_as_nan():
     assert not res.valid
     assert math.isnan(res.dead_time_s) and math.isnan(res.time_constant_s)
     assert res.invalid_reason
+
+
+def test_tau_map_lookup_is_exact_on_linear_data_and_refuses_extrapolation():
+    from drillsim.errors import DrillsimError
+    from drillsim.tau_map import TauMap
+
+    md, rop, mu = np.array([5000.0, 6500.0, 8000.0]), np.array([30.0, 60.0, 120.0]), \
+        np.array([0.2, 0.3, 0.4])
+    a, b, c = np.meshgrid(md, rop, mu, indexing="ij")
+    grid = 0.01 * a - 0.2 * b + 50.0 * c  # trilinear interpolation is exact on it
+    tmap = TauMap(md, rop, mu, {"time_constant_s": grid, "plant_gain": np.ones_like(grid)})
+    got = tmap.lookup(7100.0, 45.0, 0.33)
+    assert got["time_constant_s"] == pytest.approx(71.0 - 9.0 + 16.5, rel=1e-12)
+    assert got["plant_gain"] == pytest.approx(1.0)
+    assert tmap.lookup(8000.0, 120.0, 0.4)["time_constant_s"] == pytest.approx(grid[-1, -1, -1])
+    grid2 = grid.copy()
+    grid2[2, 2, 2] = math.nan  # an invalid grid point poisons only the cells around it
+    tmap2 = TauMap(md, rop, mu, {"time_constant_s": grid2})
+    assert math.isnan(tmap2.lookup(7900.0, 110.0, 0.39)["time_constant_s"])
+    assert math.isfinite(tmap2.lookup(5500.0, 40.0, 0.25)["time_constant_s"])
+    with pytest.raises(DrillsimError, match="outside the map"):
+        tmap.lookup(9000.0, 60.0, 0.3)

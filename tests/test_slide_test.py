@@ -30,6 +30,16 @@ def test_sliding_tau_and_dead_time_grow_with_open_hole_friction(friction_pair):
         assert r.wob_lbf > 500.0
 
 
+def test_slide_initial_value_is_the_settled_tool_face_at_the_move(friction_pair):
+    """The drift-corrected tool face is 0 at the move by construction; its initial value is
+    taken over the last 10 s of the settle, so it is ~0 and the test is valid. The old rule
+    (mean over the whole settle, start-up transient included) read 11-15 deg here."""
+    for r in friction_pair:
+        assert r.valid and r.identification.initial_settled
+        assert abs(r.identification.initial) < 1.0
+        assert 0.0 < r.tool_face_change_deg <= r.move_deg * 1.02
+
+
 def test_sliding_time_constant_is_far_longer_than_off_bottom(friction_pair):
     """Off bottom the housing follows a move within seconds (mostly dead time); sliding, the
     viscous torsional friction makes τ tens of seconds on the same string."""
