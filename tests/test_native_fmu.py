@@ -13,7 +13,6 @@ process (C host, OMSimulator).
 from __future__ import annotations
 
 import math
-import os
 import re
 import shutil
 import struct
@@ -332,20 +331,38 @@ def _slave(fmu: Path, tmp_path: Path):
     return slave, vr
 
 
-def test_corrupt_or_truncated_state_in_a_fresh_master_process():
-    """The check below in a process of its own, as a master would load the FMU. In one
-    pytest process after the rest of the suite (hundreds of FMUs of every kind loaded) it
-    was seen to crash inside fmi2DeSerializeFMUstate, never alone: an open question."""
-    env = {**os.environ, "DRILLSIM_STATE_CHECK_INPROC": "1"}
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           f"{__file__}::test_corrupt_or_truncated_state_is_fmi2error_and_the_"
-                           "instance_goes_on"], capture_output=True, text=True, env=env,
-                          timeout=300, cwd=Path(__file__).resolve().parent)
-    assert proc.returncode == 0 and "1 passed" in proc.stdout, proc.stdout + proc.stderr
+_LOG_AFTER_COSIM = r"""
+import gc, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from drillsim.cosim import _callbacks
+for _ in range(3):  # what every drillsim.cosim run does, its logger then garbage
+    cb = _callbacks(lambda *args: None)
+del cb
+gc.collect()
+junk = [bytearray(64) for _ in range(100000)]  # reuse the freed memory
+fmu, where = sys.argv[1], sys.argv[2]
+md = read_model_description(fmu)
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu, where),
+              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
+s.instantiate()  # fmpy's default callbacks, through its logger proxy
+try:
+    s.doStep(0.0, 0.01)  # not initialized: fmi2Error with a logged message
+except Exception as exc:
+    print("refused:", type(exc).__name__)
+"""
 
 
-@pytest.mark.skipif(os.environ.get("DRILLSIM_STATE_CHECK_INPROC") != "1",
-                    reason="run by test_corrupt_or_truncated_state_in_a_fresh_master_process")
+def test_a_log_message_after_drillsim_cosim_in_the_same_process(plant, tmp_path):
+    """fmpy's logger proxy keeps ONE process-wide logger; drillsim.cosim's loggers must stay
+    alive, or an FMU logging through fmpy's default callbacks later segfaults (seen in the
+    full test run)."""
+    proc = subprocess.run([sys.executable, "-c", _LOG_AFTER_COSIM, str(plant),
+                           str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, (proc.returncode, proc.stdout, proc.stderr)
+    assert "refused: FMICallException" in proc.stdout
+
+
 def test_corrupt_or_truncated_state_is_fmi2error_and_the_instance_goes_on(plant, tmp_path):
     from fmpy.fmi1 import FMICallException
 

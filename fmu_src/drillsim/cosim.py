@@ -257,7 +257,15 @@ def _callbacks(log: _Log) -> Any:
         from fmpy.logging import addLoggerProxy
 
         addLoggerProxy(byref(cb))
+        # fmpy's proxy keeps the logger it wraps in ONE process-wide slot, which every FMU
+        # loaded with fmpy's default callbacks then calls too: the logger must outlive this
+        # run, or a later FMU's log message jumps into freed memory (a segfault)
+        _PROXIED_LOGGERS.append(cb)
     return cb
+
+
+#: loggers handed to fmpy's logger proxy, kept for the life of the process (see _callbacks)
+_PROXIED_LOGGERS: list[Any] = []
 
 
 @dataclass
