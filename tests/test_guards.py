@@ -161,7 +161,10 @@ def test_a_time_step_the_case_cannot_support() -> None:
     converge at 0.1 s: a warning); a later one is (held inputs fail at 0.1 s, converge at a
     finer dt). The error names the time, the contacts still changing and the dt; the default
     60 iterations run the same inputs."""
-    case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.1})
+    # a constructed numerical scenario, on the thesis's damping it was built with (the viscous
+    # default damps less: the contacts then cycle differently)
+    case = load_case("well_lateral").with_overrides({"solver.dt_s": 0.1,
+                                                    "damping.model": "thesis"})
     sim = Simulation(case.with_overrides({"solver.max_iterations": 5,
                                           "solver.refine_nonconverged": False}))
     with pytest.warns(UserWarning, match="keeps cycling"), pytest.raises(SimulationError) as err:

@@ -150,7 +150,9 @@ def test_survey_valid_numbers(folder, stations, unit, bom):
     out = _survey_outcome(path)
     kept = []  # the documented silent fix: an exact repeat of the previous station is dropped
     for m, i, a in stations:
-        if kept and (m, i, a % 360.0) == (kept[-1][0], kept[-1][1], kept[-1][2] % 360.0):
+        # a % 360 can round to 360.0 itself (a = -1e-45): wrap twice, as the loader does
+        if kept and (m, i, a % 360.0 % 360.0) == (kept[-1][0], kept[-1][1],
+                                                  kept[-1][2] % 360.0 % 360.0):
             continue
         kept.append((m, i, a))
     stations = kept

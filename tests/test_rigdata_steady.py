@@ -187,8 +187,10 @@ def test_sweep_of_50_depths_under_a_second(lateral):
 
 def _dynamic(case, mode: str, seconds: float = 12.0, v: float = 0.3):
     """Closed loop to a steady state: block speed held by a PI (pick-up, slack-off), or the
-    hook at the static load and the top drive at 60 rpm (rotating). Means of the last 2 s."""
-    sim = Simulation(case)
+    hook at the static load and the top drive at 60 rpm (rotating). Means of the last 2 s.
+    The steady state does not depend on the damping: the thesis's heavier damping (stiffness-
+    proportional) lets the axial ringing of the start die out within the 12 s."""
+    sim = Simulation(case.with_overrides({"damping.model": "thesis"}))
     tn = tune_rig(sim.model, sim.static_hook_load_n)
     hoist = HoistPI(tn.hoist_kp, tn.hoist_ti_s, hook_load_bias_n=sim.static_hook_load_n,
                     max_hook_load_n=1e8)
