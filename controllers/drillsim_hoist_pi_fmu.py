@@ -1,4 +1,4 @@
-"""HoistPI.fmu: draw-works block-speed PI (INTERFACE.md §2), the law of
+"""HoistPI.fmu: draw-works block-speed PI (docs/bring_your_own_controller.md), the law of
 ``drillsim.control.HoistPI``.
 
 Inputs ``block_velocity_setpoint``, ``block_velocity`` [m/s, + downward]; output

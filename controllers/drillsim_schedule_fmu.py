@@ -1,4 +1,5 @@
-"""Schedule.fmu: piecewise-constant set points (INTERFACE.md §2) from ``drillsim.schedule``.
+"""Schedule.fmu: piecewise-constant set points from ``drillsim.schedule`` (ports:
+docs/bring_your_own_controller.md).
 
 Parameter ``table``: a schedule CSV (path, or the name of a bundled schedule) or a case TOML
 (path or bundled case name: its ``[schedule]``). Outputs, SI: ``block_velocity_setpoint``

@@ -1,4 +1,4 @@
-"""ToolFaceController.fmu: sampled move-and-wait tool-face controller (INTERFACE.md §2), the
+"""ToolFaceController.fmu: sampled tool-face controller (docs/bring_your_own_controller.md), the
 law of ``drillsim.control.ToolFaceController``.
 
 Inputs ``tool_face_setpoint`` [deg], ``tool_face_active`` (Boolean, default true; false = no

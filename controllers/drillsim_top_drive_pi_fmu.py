@@ -1,4 +1,4 @@
-"""TopDrivePI.fmu: top-drive speed PI (INTERFACE.md §2), the law of
+"""TopDrivePI.fmu: top-drive speed PI (docs/bring_your_own_controller.md), the law of
 ``drillsim.control.TopDrivePI``.
 
 Inputs ``top_drive_speed_setpoint``, ``top_drive_speed`` [rad/s, clockwise +]; output

@@ -493,7 +493,7 @@ def restore(slave: Any, state: Mapping[str, Any], restore_inner: Callable[[Any],
 
 
 # --------------------------------------------------------------------------- plant slaves
-# DrillString and LumpedDrillString: the same ports and case/MWD parameters (INTERFACE.md §1),
+# DrillString and LumpedDrillString: the same ports and case/MWD parameters (docs/fmu_hosts.md),
 # a different simulation behind them. Each wrapper keeps what is its own: the simulation it
 # builds, its own parameters and the output descriptions.
 

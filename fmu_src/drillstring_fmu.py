@@ -1,6 +1,6 @@
 """DrillString.fmu: the drill-string simulator as an FMI 2.0 co-simulation slave (pythonfmu).
 
-Contract: /work/shared/spec/INTERFACE.md §1. SI variables; the physics is
+Contract: docs/fmu_hosts.md. SI variables; the physics is
 ``drillsim.simulator.Simulation`` and the tool-face telemetry ``drillsim.telemetry``.
 
 Parameters: ``case`` (a case TOML path — relative paths are tried against the working

@@ -3,7 +3,7 @@ speed controller in examples/byoc/ replaces TopDrivePI in rotary_step.ssp.
 
 The FMUs are built in subprocesses (pythonfmu's build imports the slave module) and every
 run that instantiates pythonfmu FMUs happens in a subprocess too (module cache and the
-process-exit abort noted in FMI_NOTES.md and drillsim.cosim). The negative cases fail in the
+process-exit abort noted in docs/fmu_hosts.md and drillsim.cosim). The negative cases fail in the
 master's checks, before any FMU is instantiated, so they run here.
 """
 

@@ -4,7 +4,7 @@ Small pythonfmu FMUs built here (unique module names: pythonfmu FMUs sharing a m
 collide in one process) give exact expectations: a step source S, a proportional controller
 C and an integrator plant P in a loop S → C → P → C. The real FMUs (``build_fmu.py``) are
 built once per session and run in subprocesses (module cache and process-exit issues, see
-FMI_NOTES.md and drillsim.cosim).
+docs/fmu_hosts.md and drillsim.cosim).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@
   algebraic loop, and ends where ``drillsim cosim`` ends.
 
 The FMUs are built once per module (build_fmu.py in a subprocess); every run that loads
-pythonfmu FMUs happens in a subprocess (module cache, exit-time aborts: FMI_NOTES.md).
+pythonfmu FMUs happens in a subprocess (module cache, exit-time aborts: docs/fmu_hosts.md).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TOOLS = ROOT.parent / "shared" / "tools"
 OMS_TARBALL = TOOLS / "omsimulator-2.1.3-linux64.tar.xz"
 SYSTEMS = ("rotary_step.ssp", "drill_ahead.ssp", "slide_toolface.ssp", "slide_rocking.ssp")
-#: pythonfmu 0.7.0's known exit-time abort (FMI_NOTES.md): tolerated only after a complete run
+#: pythonfmu 0.7.0's known exit-time abort (docs/fmu_hosts.md): tolerated only after a complete run
 EXIT_ABORTS = ("corrupted double-linked list", "corrupted unsorted chunks", "free(): ")
 
 
@@ -199,7 +199,7 @@ print("FINITE-DONE", flush=True)
 def _run_script(script: str, args: list[str], cwd: Path, marker: str,
                 timeout: float = 900) -> subprocess.CompletedProcess[str]:
     """A subprocess that must print ``marker``; pythonfmu's known exit-time abort after it
-    is tolerated (FMI_NOTES.md)."""
+    is tolerated (docs/fmu_hosts.md)."""
     proc = subprocess.run([sys.executable, "-c", script, *args], cwd=cwd, capture_output=True,
                           text=True, timeout=timeout, env={**os.environ, "DRILLSIM_FMU_QUIET": "1"})
     done = marker in proc.stdout
@@ -285,7 +285,7 @@ def run_omsimulator(binary: Path, ssp: Path, work: Path, interval: float = 0.1
     result (``"time"`` and ``"Comp.var"``, the last row of each time) and the log.
 
     A crash after the model terminated (pythonfmu 0.7.0's interpreter teardown in a C++
-    host, FMI_NOTES.md) is reported as a warning when the result is complete; a crash
+    host, docs/fmu_hosts.md) is reported as a warning when the result is complete; a crash
     before is a failure."""
     csv_path = work / f"{ssp.stem}_oms.csv"
     script = work / f"{ssp.stem}.lua"

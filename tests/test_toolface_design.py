@@ -174,7 +174,8 @@ def test_design_rejects_bad_input():
 
 
 def test_a_time_constant_too_short_over_corrects_and_costs_margin():
-    """The field's complaint (CONTROL.md): τ too low -> the controller over-corrects. A
+    """The field's complaint (docs/tool_face_control.md): τ too low -> the controller
+    over-corrects. A
     predictor built on the analytical-looking model (T_d, τ of seconds, K = 1) on a plant
     that answers in minutes overshoots; built on the right model it does not."""
     true = FopdtPlant(25.8, 88.7, 0.61)

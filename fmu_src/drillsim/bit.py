@@ -1,4 +1,4 @@
-"""Bit and formation relations (MODEL §5), SI: N, m, N·m, rad/s, Pa."""
+"""Bit and formation relations (README, Model), SI: N, m, N·m, rad/s, Pa."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """``drillsim slide-study`` and ``drillsim kpi``: the tool-face tuning comparison and the
-slide KPIs of any run (CONTROL.md)."""
+slide KPIs of any run (docs/tool_face_control.md)."""
 
 from __future__ import annotations
 

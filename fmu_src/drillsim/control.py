@@ -6,7 +6,7 @@ FMI dependency. Units are SI; angles of the top drive are rad (unwrapped, clockw
 tool faces are deg. Every ``step`` takes ``dt_s``, the time since the previous call (for
 the first call: the step the output will be held for).
 
-Blocks (INTERFACE.md §2):
+Blocks (docs/bring_your_own_controller.md):
 
 - :class:`HoistPI`: block-velocity set point and measurement [m/s, + downward] → hook load [N].
 - :class:`TopDrivePI`: top-drive speed set point and measurement [rad/s] → torque [N·m].

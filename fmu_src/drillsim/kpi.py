@@ -1,4 +1,4 @@
-"""Slide-drilling KPIs (CONTROL.md) from any run: ``drillsim run`` rows or CSV, or a
+"""Slide-drilling KPIs (docs/tool_face_control.md) from any run: ``drillsim run`` rows or CSV, or a
 ``drillsim cosim`` result.
 
 Definitions (the exact rules):

@@ -1,4 +1,5 @@
-"""Positive-displacement mud motor (MODEL §6): speed from flow, torque from differential pressure.
+"""Positive-displacement mud motor (README, Model): speed from flow, torque from differential
+pressure.
 
 Thesis field-unit formulas (ΔP psi, D_h and p_h in, Q gpm, i_m lobe ratio):
 K_i = i_m(1+i_m)/(2−i_m)²; T[ft·lbf] = 0.01·ΔP·K_i·D_h²·p_h·η;

@@ -322,7 +322,8 @@ def study_rocking(folder: Path, ctx: Any) -> Any:
         "; the TorqueRocking block swings the top drive the given turns each way at 10 rpm. "
         "Means over the last 300 s of 600 s (1 ms steps).",
         "Rocking breaks the axial friction along the rocked upper string, so more of the "
-        "surface weight reaches the bit and the sliding ROP rises (CONTROL.md: Slider 5.8 → "
+        "surface weight reaches the bit and the sliding ROP rises (docs/tool_face_control.md: "
+        "Slider 5.8 → "
         "16.1 ft/h); a swing that reaches the bit moves the tool face.",
         obs, checks, [png], [("Rocking", rows, cols)], [csv_path])
 

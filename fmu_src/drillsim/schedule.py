@@ -1,6 +1,6 @@
 """Set-point schedules: piecewise-constant rows, each held until the next row's time.
 
-A schedule is the ``[schedule]`` table of a case file (INTERFACE.md §5) or a CSV file with
+A schedule is the ``[schedule]`` table of a case file (docs/fmu_hosts.md) or a CSV file with
 the same column names. Columns (oilfield units, as in the case file):
 
 ==================  =====================================================  =========

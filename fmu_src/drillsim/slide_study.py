@@ -32,7 +32,8 @@ design_tool_face` (phase margin 60°):
   an off-bottom speed run (:func:`drillsim.analysis.step_test`), T_d = the torsional wave's
   travel time L·√(ρ/G), K = 1;
 * ``operator`` — a fixed value typed in by the operator: τ as Marcellus operators tune it
-  by hand (CONTROL.md: ≈ 8 s at 5,000 ft to ≈ 20 s at 8,000 ft, linear in MD), T_d = the
+  by hand (docs/tool_face_control.md: ≈ 8 s at 5,000 ft to ≈ 20 s at 8,000 ft, linear in MD),
+  T_d = the
   wave travel time, K = 1.
 
 KPIs: :mod:`drillsim.kpi`.
@@ -58,7 +59,8 @@ from .units import FT, LB_PER_FT3, PSI
 __all__ = ["SCENARIOS", "TUNINGS", "Scenario", "run_scenario", "scenario_case", "tunings"]
 
 TUNINGS = ("identified", "analytical", "operator")
-#: Marcellus operators' τ (CONTROL.md): (MD ft, τ s) at both ends, linear between and beyond.
+#: Marcellus operators' τ (docs/tool_face_control.md): (MD ft, τ s) at both ends, linear between
+#: and beyond.
 FIELD_TAU = ((5000.0, 8.0), (8000.0, 20.0))
 ROTATE_RPM = 60.0
 STOP_ROTATION_S = 60.0
@@ -108,7 +110,7 @@ def _bit_depth_ft(case: Case) -> float:
 
 
 def field_time_constant_s(md_ft: float) -> float:
-    """The operators' hand-tuned τ at ``md_ft`` (CONTROL.md), linear in MD [s]."""
+    """The operators' hand-tuned τ at ``md_ft`` (docs/tool_face_control.md), linear in MD [s]."""
     (x0, y0), (x1, y1) = FIELD_TAU
     return y0 + (y1 - y0) * (md_ft - x0) / (x1 - x0)
 
@@ -381,7 +383,7 @@ def study_slide_control(folder: Any, ctx: Any) -> Any:
         "bottom: off bottom, friction traps a 90° move). The tool-face controller "
         "(Smith predictor, designed for a 60° phase margin) is tuned with (a) the simulator's "
         "sliding step test at that depth, (b) the analytical τ of thesis Eq. 57 and the wave "
-        "travel time, (c) the operators' hand-tuned τ (CONTROL.md); (a) also with "
+        "travel time, (c) the operators' hand-tuned τ (docs/tool_face_control.md); (a) also with "
         "move-and-wait. KPIs of `drillsim.kpi` (true tool face).",
         "The simulator's tuning orients faster and holds tighter, with fewer corrections, than "
         "the analytical τ, which is too low (the field: over-correction, chasing the tool "

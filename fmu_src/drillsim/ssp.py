@@ -2,7 +2,7 @@
 
 An ``.ssp`` is a zip with ``SystemStructure.ssd`` (components, connectors, connections,
 parameter bindings, default experiment) and the FMUs under ``resources/``. The files written
-here run unchanged in four masters (INTERFACE.md §3):
+here run unchanged in four masters (docs/fmu_hosts.md):
 
 - ``drillsim cosim`` (:func:`drillsim.cosim.run_system`, Gauss–Seidel);
 - OMSimulator 2.1.3 (fixed-step master, Jacobi). It reads the system-level parameter set

@@ -1,4 +1,4 @@
-"""The thesis's studies (MODEL.md §10) reproduced: each writes CSV and PNG files into a folder
+"""The thesis's studies (README, Model) reproduced: each writes CSV and PNG files into a folder
 and returns a :class:`Report` (what was run, what was expected, what came out, checks).
 
 ``drillsim study NAME --out DIR`` runs one; ``python -m drillsim.studies --all --out docs/``
@@ -28,7 +28,8 @@ from .errors import DrillsimError, SimulationError
 from .timeseries import RUN_COLUMNS, atomic_write, plot_run, write_csv
 from .units import FT, LBF
 
-#: Marcellus operators' τ (CONTROL.md): ≈ 8 s at 5,000 ft to ≈ 20 s at 8,000 ft (linear between)
+#: Marcellus operators' τ (docs/tool_face_control.md): ≈ 8 s at 5,000 ft to ≈ 20 s at 8,000 ft
+#: (linear between)
 FIELD_TAU = ((5000.0, 8.0), (8000.0, 20.0))
 APPALACHIA_MD = (5000.0, 8250.0, 250.0)
 #: Groundbirch sections (surveys/README.md), MD in metres: start of each section, and the heel
@@ -502,7 +503,8 @@ def study_appalachia(folder: Path, ctx: Context) -> Report:
         "cased / 0.3 open hole, 60 rpm, no flow; position and speed tests, with the analytical "
         "τ of thesis Eq. 57 from the simulated string delta torque.",
         "τ grows with MD in the lateral, ≈ 8 s at 5,000 ft to ≈ 20 s at 8,000 ft as tuned by "
-        "Marcellus operators (CONTROL.md); T_d grows with MD; the analytical τ underestimates "
+        "Marcellus operators (docs/tool_face_control.md); T_d grows with MD; the analytical τ "
+        "underestimates "
         "(thesis).",
         obs,
         [("τ grows with MD (position test, positive trend)", slope_tau > 0),
@@ -752,7 +754,8 @@ def study_slide(folder: Path, ctx: Context) -> Report:
         "with the motor at 400 gpm (draw-works PI tuned to the bit's dWOB/dROP), then the top "
         "drive turns 90° at 5 rpm; T_d and τ of the tool face (drift before the move removed, "
         "thresholds of `docs/analysis.md`); beside it the viscous estimate c/k, c = Σ μF_N r²/u̇.",
-        "T_d and τ grow with MD and with friction (CONTROL.md: τ grows with MD in laterals, "
+        "T_d and τ grow with MD and with friction (docs/tool_face_control.md: τ grows with MD in "
+        "laterals, "
         "≈ 8 s at 5,000 ft to ≈ 20 s at 8,000 ft as tuned by Marcellus operators).",
         obs,
         [("τ grows with MD while sliding", bool(np.all(np.diff(tau_md) > 0))),

@@ -35,7 +35,7 @@ from typing import Any
 from .case import SCHEMA, Case, check_survey_reach, load_case
 from .errors import DrillsimError, SimulationError
 
-#: First columns of the sweep CSV (INTERFACE.md §4), then the swept keys, then these extras.
+#: First columns of the sweep CSV (docs/fmu_hosts.md), then the swept keys, then these extras.
 RESULT_COLUMNS = ("md_ft", "dead_time_s", "time_constant_s", "analytical_time_constant_s")
 EXTRA_COLUMNS = (
     "method", "rpm", "raw_dead_time_s", "raw_time_constant_s", "fit_gain", "fit_dead_time_s",
