@@ -47,6 +47,28 @@ class Outputs(C.Structure):
         "hole_depth_m", "rop_m_s", "motor_differential_pa", "motor_speed_rad_s",
         "static_hook_load_n", "motor_torque_nm")] + [("on_bottom", C.c_int)]
 
+    def plant_outputs(self) -> dict[str, float]:
+        """The plant outputs by FMU port name, SI (tool face in degrees, [0, 360)): what both
+        plants' ``outputs()`` return."""
+        return {
+            "tool_face": self.tool_face_deg,
+            "wob": self.wob_n,
+            "tob": self.tob_nm,
+            "surface_torque": self.surface_torque_nm,
+            "hook_load_measured": self.hook_load_measured_n,
+            "top_drive_speed": self.top_drive_speed_rad_s,
+            "top_drive_angle": self.top_drive_angle_rad,
+            "block_velocity": self.block_velocity_m_s,
+            "block_position": self.block_position_m,
+            "bit_speed": self.bit_speed_rad_s,
+            "bit_depth": self.bit_depth_m,
+            "hole_depth": self.hole_depth_m,
+            "rop": self.rop_m_s,
+            "motor_differential_pressure": self.motor_differential_pa,
+            "on_bottom": bool(self.on_bottom),
+            "motor_speed": self.motor_speed_rad_s,
+        }
+
 
 class Diagnostics(C.Structure):
     """``ds_diagnostics``."""

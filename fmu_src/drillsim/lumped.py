@@ -406,24 +406,7 @@ class LumpedSimulation:
         the sensors between the rig (top-drive inertia, block mass of the case) and the
         string: T_td − J_td θ̈_r − c_r θ̇_r and F_hook − m_block (g − ü_r) + c_ar u̇_r."""
         o = self._sim.outputs()
-        return {
-            "tool_face": o.tool_face_deg,
-            "wob": o.wob_n,
-            "tob": o.tob_nm,
-            "surface_torque": o.surface_torque_nm,
-            "hook_load_measured": o.hook_load_measured_n,
-            "top_drive_speed": o.top_drive_speed_rad_s,
-            "top_drive_angle": o.top_drive_angle_rad,
-            "block_velocity": o.block_velocity_m_s,
-            "block_position": o.block_position_m,
-            "bit_speed": o.bit_speed_rad_s,
-            "bit_depth": o.bit_depth_m,
-            "hole_depth": o.hole_depth_m,
-            "rop": o.rop_m_s,
-            "motor_differential_pressure": o.motor_differential_pa,
-            "on_bottom": bool(o.on_bottom),
-            "motor_speed": o.motor_speed_rad_s,
-        }
+        return o.plant_outputs()
 
     def tool_face_deg(self) -> float:
         """Motor-bend orientation: BHA angle + scribe offset, wrapped to [0, 360)."""
