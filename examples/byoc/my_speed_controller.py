@@ -3,7 +3,7 @@
 This is the "bring your own controller" teaching example (docs/bring_your_own_controller.md).
 It replaces drillsim's ``TopDrivePI`` block in a co-simulation and knows nothing about
 drillsim: it imports only pythonfmu and the standard library and talks to the drill string
-through the three ports of the TopDrivePI contract (docs/fmu_hosts.md section 2):
+through the three ports of the TopDrivePI contract (docs/bring_your_own_controller.md):
 
     input   top_drive_speed_setpoint  [rad/s]  wanted top-drive speed (clockwise +)
     input   top_drive_speed           [rad/s]  measured top-drive speed (clockwise +)
