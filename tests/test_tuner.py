@@ -23,9 +23,11 @@ from drillsim.autotune.tuner import (
     compute_map,
     read_map_csv,
     resolve_map,
+    slide_test_case,
     slide_test_point,
     write_map_csv,
 )
+from drillsim.case import load_case
 from drillsim.errors import DrillsimError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -294,6 +296,56 @@ def test_failed_background_test_is_counted_not_used():
                          executor=Now(), test_function=broken)
     out = tuner_at(only, 6000.0, 60.0, 0.3)
     assert out.source == "none" and math.isnan(out.time_constant_s) and out.retunes == 0
+
+
+def test_inline_test_is_used_in_the_update_that_starts_it_with_the_profile_in_ft():
+    """background = inline: the test runs inside the update and its result is the candidate
+    at once (deterministic); the estimated zones reach the test in ft, the last zone's open
+    bottom as 1e6 ft; without zones the test is called with the 7 plain arguments."""
+    table = TauMapTable.from_map(synthetic_map())
+    seen = []
+
+    def test(case, md_ft, rop, mu_open, mu_cased, dt_s, observe_s, **kw):
+        seen.append(kw)
+        at, _ = table.lookup(md_ft, rop, mu_open)
+        return {"md_ft": md_ft, "rop_ft_per_h_set": rop, "mu_open": mu_open, "valid": True,
+                "dead_time_s": 3.0 * at["dead_time_s"], "time_constant_s": 2.0
+                * at["time_constant_s"], "plant_gain": 0.5 * at["plant_gain"]}
+
+    tuner = ToolFaceTuner(table, TunerSettings(hysteresis=0.0, background="inline"),
+                          case="appalachia", test_function=test)
+    zones = [(5000 * FT, 6000 * FT, 0.25), (6000 * FT, math.inf, 0.4)]
+    out = tuner.update(0.0, 6000 * FT, 6000 * FT, 60 * FT_PER_H, 0.3, 0.1, 0.0, 0.0,
+                       open_hole_zones=zones)
+    at, _ = table.lookup(6000.0, 60.0, 0.3)
+    assert out.tests_done == 1 and out.source == "map+test" and out.published
+    assert out.time_constant_s == pytest.approx(2.0 * at["time_constant_s"])
+    assert out.dead_time_s == pytest.approx(3.0 * at["dead_time_s"])
+    assert out.plant_gain == pytest.approx(0.5 * at["plant_gain"])
+    assert seen[0]["open_hole_intervals"] == [[pytest.approx(5000.0), pytest.approx(6000.0),
+                                                0.25], [pytest.approx(6000.0), 1e6, 0.4]]
+    plain = ToolFaceTuner(table, TunerSettings(background="inline"), case="appalachia",
+                          test_function=test)
+    tuner_at(plain, 6000.0, 60.0, 0.3)
+    assert seen[-1] == {}
+    with pytest.raises(DrillsimError, match="open_hole_zones"):
+        tuner.update(1.0, 6000 * FT, 6000 * FT, 60 * FT_PER_H, 0.3,
+                     open_hole_zones=[(6000 * FT, 5000 * FT, 0.3)])
+
+
+def test_slide_test_case_replaces_the_cases_friction_profile():
+    """A case's own friction intervals (a plant's truth) never reach a slide test: replaced by
+    the given profile, or emptied."""
+    truth = load_case("drill_lateral_autotune")
+    assert truth.value("friction", "intervals")  # the plant's truth is a profile
+    bare = slide_test_case(truth, 7000.0, 0.3, 0.12)
+    assert bare.value("friction", "intervals") == []
+    assert bare.value("friction", "open_hole") == 0.3
+    assert bare.value("friction", "cased") == 0.12
+    assert bare.value("well", "hole_depth_ft") == bare.value("string", "bit_depth_ft") == 7000
+    est = slide_test_case(truth, 7000.0, 0.3, None, [[5000.0, 6500.0, 0.26]])
+    assert est.value("friction", "intervals") == [[5000.0, 6500.0, 0.26]]
+    assert est.value("friction", "cased") == truth.value("friction", "cased")
 
 
 def test_real_background_slide_test_agrees_with_the_map_at_its_grid_point():

@@ -412,7 +412,11 @@ class LateralLoop:
             loop = ClosedLoop(case_k)
             if self.controller is None:  # designed like ClosedLoop's, redesignable (retune)
                 self.design = self._design(plant_now)
-                self.controller = ToolFaceController.from_design(self.design)
+                tf = self.case.values["controllers"]  # + the case's shaped orienting move
+                self.controller = ToolFaceController.from_design(
+                    self.design, orient_overdrive=tf["tool_face_orient_overdrive"],
+                    orient_threshold_deg=tf["tool_face_orient_threshold_deg"])
+                self.design = self.controller.design
             loop.tool_face = self.controller  # the SCADA's controller, kept across stands
             clock_t0 = t_total
             cost = {"est": 0.0, "tune": 0.0}
@@ -535,12 +539,15 @@ class TunerSource:
     estimate (:func:`open_hole_mu`); a publication (hysteresis) retunes the controller.
     ``once``: only the first stand's values, then never again (tuned once and left).
     ``friction``: ``"mean"`` (default, :func:`open_hole_mu`) or ``"newest"`` (the newest
-    zone's factor, as the FMU system wires ``mu_open``)."""
+    zone's factor, as the FMU system wires ``mu_open``) for the map; ``profile``: also hand
+    the estimator's zones to the tuner, for its slide tests on the updated model."""
 
-    def __init__(self, tuner: Any, once: bool = False, friction: str = "mean"):
+    def __init__(self, tuner: Any, once: bool = False, friction: str = "mean",
+                 profile: bool = False):
         if friction not in ("mean", "newest"):
             raise DrillsimError(f"friction must be mean or newest, got {friction!r}",
                                 where="TunerSource")
+        self.profile = bool(profile)
         self.tuner = tuner
         self.once = once
         self.friction = friction
@@ -554,12 +561,15 @@ class TunerSource:
         est = ctx.estimate
         mu, sd = (open_hole_mu(ctx.estimator, ctx.hole_depth_ft) if self.friction == "mean"
                   else (est.mu_open, est.mu_open_sd))
+        zones = ([(z.top_m, z.bottom_m, z.mu) for z in ctx.estimator.zones()]
+                 if self.profile else None)
         out = self.tuner.update(ctx.time_s, ctx.bit_depth_ft * FT, ctx.hole_depth_ft * FT,
                                 ctx.slide_rop_ft_per_h * FT / 3600.0, mu, est.mu_cased, sd,
-                                est.mu_cased_sd)
+                                est.mu_cased_sd, open_hole_zones=zones)
         ctx.notes.update({"source": out.source, "published": out.published,
                           "outside": out.outside, "mu_open": out.mu_open,
                           "candidate_time_constant_s": out.candidate["time_constant_s"],
+                          "tests_done": out.tests_done, "tests_failed": out.tests_failed,
                           "retunes": out.retunes, "message": out.message})
         if not math.isfinite(out.time_constant_s) or (not out.published
                                                        and ctx.current is not None):

@@ -36,17 +36,21 @@ scaled by its own spacing; ties: the mean of the tied points) and listed in
 
 Every output says whether the point was outside (``outside``).
 
-**Source B: slide tests in the background** (``background`` "process" or "thread", and a
-``case``): :func:`slide_test_point` — the slide step test on the case with the bit on bottom at
-the current hole depth, the accepted μ_open and μ_cased and the current sliding ROP — is
+**Source B: slide tests on the updated model** (``background`` "process", "thread" or
+"inline", and a ``case``): :func:`slide_test_point` — the slide step test on the case with the
+bit on bottom at the current hole depth, the accepted μ_open and μ_cased, the estimated
+open-hole profile if one is given (``open_hole_zones`` of :meth:`~ToolFaceTuner.update`;
+otherwise μ_open everywhere in the open hole) and the current sliding ROP — is
 submitted to a ``concurrent.futures`` executor (one test at a time) when no test has run yet,
 when the hole is more than ``test_depth_m`` (a stand) deeper or shallower than at the last test,
 or when μ_open moved by more than ``test_mu_change`` since it. The result arrives later (a
 test simulates ~20 min of sliding: ~15–25 s of wall time on one core); each later
-:meth:`~ToolFaceTuner.update` polls it. A valid result then corrects the map by ratio: the
-candidate is ``map(now) · test / map(at the test's point)`` per quantity (the map gives the
-trend along the hole, the latest test the level); with no map, the latest test itself. An
-invalid or failed test is counted and reported (``message``) and changes nothing.
+:meth:`~ToolFaceTuner.update` polls it. ``"inline"`` runs the test inside the update that
+triggers it and uses it at once: deterministic, for a simulated rig where the test's wall time
+(seconds) fits into the connection it stands for (minutes). A valid result then corrects the
+map by ratio: the candidate is ``map(now) · test / map(at the test's point)`` per quantity
+(the map gives the trend along the hole, the latest test the level); with no map, the latest
+test itself. An invalid or failed test is counted and reported (``message``) and changes nothing.
 
 **Hysteresis.** The candidate (K, T_d, τ) is *published* only when one of the three differs
 from the published value by more than ``hysteresis`` (default 10 %) relative to
@@ -76,14 +80,15 @@ from drillsim.units import FT, FT_PER_H
 
 __all__ = ["AXES", "HYSTERESIS_SCALES", "MAP_COLUMNS", "MIN_PLANT_GAIN", "POLICIES",
            "TauMapTable", "ToolFaceTuner", "TunerOutput", "TunerSettings", "compute_map",
-           "read_map_csv", "resolve_map", "slide_test_point", "write_map_csv"]
+           "read_map_csv", "resolve_map", "slide_test_case", "slide_test_point",
+           "write_map_csv"]
 
 #: The map's axes, in TauMap order (MD [ft], sliding ROP set point [ft/h], open-hole μ [-]).
 AXES = ("md_ft", "rop_ft_per_h_set", "mu_open")
 #: The CSV's columns: the axes, then the quantities (units in the names).
 MAP_COLUMNS = AXES + QUANTITIES
 POLICIES = ("clamp", "linear", "error")
-BACKGROUND = ("off", "process", "thread")
+BACKGROUND = ("off", "process", "thread", "inline")
 #: Smallest plant gain an extrapolation may give [-].
 MIN_PLANT_GAIN = 0.05
 #: Hysteresis compares a change with max(|published|, scale) [s, s, -].
@@ -314,26 +319,45 @@ def read_map_csv(path: str | Path, *, policy: str = "clamp", max_extrapolation: 
 # --------------------------------------------------------------------------- slide tests
 
 
+def slide_test_case(case: Case | str, md_ft: float, mu_open: float,
+                    mu_cased: float | None = None,
+                    open_hole_intervals: Sequence[Sequence[float]] | None = None) -> Case:
+    """``case`` as a slide test runs it: bit and hole at ``md_ft``, open-hole factor
+    ``mu_open`` (cased ``mu_cased`` if given), ``friction.intervals`` replaced by
+    ``open_hole_intervals`` (``[[top_md_ft, bottom_md_ft, mu], ...]``, e.g. an estimated
+    profile; ``mu_open`` outside them) or emptied, so a profile the case carries (a plant's
+    truth) never enters the test."""
+    base = load_case(case) if isinstance(case, str) else case
+    intervals = [[float(a), float(b), float(m)] for a, b, m in (open_hole_intervals or [])]
+    overrides: dict[str, Any] = {"string.bit_depth_ft": float(md_ft),
+                                 "well.hole_depth_ft": float(md_ft),
+                                 "friction.open_hole": float(mu_open),
+                                 "friction.intervals": intervals}
+    if mu_cased is not None:
+        overrides["friction.cased"] = float(mu_cased)
+    return base.with_overrides(overrides)
+
+
 def slide_test_point(case: Case | str, md_ft: float, rop_ft_per_h: float, mu_open: float,
                      mu_cased: float | None = None, dt_s: float = 0.005,
-                     observe_s: float = 900.0) -> dict[str, Any]:
-    """One grid point / background test: the sliding step test on ``case`` with the bit on
-    bottom at ``md_ft``, open-hole (and, if given, cased) friction set; the row of the
-    ``tau_map`` study (``md_ft``, ``rop_ft_per_h_set``, ``mu_open``, ``mu_cased``, the test's
-    summary, ``wall_s``; ``error`` if it failed). Module level: a worker function."""
+                     observe_s: float = 900.0,
+                     open_hole_intervals: Sequence[Sequence[float]] | None = None
+                     ) -> dict[str, Any]:
+    """One grid point / background test: the sliding step test on :func:`slide_test_case`;
+    the row of the ``tau_map`` study (``md_ft``, ``rop_ft_per_h_set``, ``mu_open``,
+    ``mu_cased``, ``open_hole_intervals`` if given, the test's summary, ``wall_s``; ``error``
+    if it failed). Module level: a worker function."""
     from drillsim.analysis.slide_test import slide_step_test
 
     started = time.perf_counter()
-    labels = {"md_ft": float(md_ft), "rop_ft_per_h_set": float(rop_ft_per_h),
-              "mu_open": float(mu_open), "mu_cased": mu_cased}
+    labels: dict[str, Any] = {"md_ft": float(md_ft), "rop_ft_per_h_set": float(rop_ft_per_h),
+                              "mu_open": float(mu_open), "mu_cased": mu_cased}
+    if open_hole_intervals:
+        labels["open_hole_intervals"] = [list(z) for z in open_hole_intervals]
     try:
-        base = load_case(case) if isinstance(case, str) else case
-        overrides: dict[str, Any] = {"string.bit_depth_ft": float(md_ft),
-                                     "friction.open_hole": float(mu_open)}
-        if mu_cased is not None:
-            overrides["friction.cased"] = float(mu_cased)
-        res = slide_step_test(base.with_overrides(overrides), rop_ft_per_h=float(rop_ft_per_h),
-                              dt=dt_s, observe_s=observe_s)
+        test_case = slide_test_case(case, md_ft, mu_open, mu_cased, open_hole_intervals)
+        res = slide_step_test(test_case, rop_ft_per_h=float(rop_ft_per_h), dt=dt_s,
+                              observe_s=observe_s)
         row = {**labels, **res.summary()}
     except Exception as exc:  # report the failing point and keep the others
         row = {**labels, "valid": False, "error": f"{type(exc).__name__}: {exc}"}
@@ -381,7 +405,7 @@ class TunerSettings:
     prior_mu_cased: float | None = None  # None: the case's
     default_rop_m_s: float = 60.0 * FT_PER_H
     min_rop_m_s: float = 1.0 * FT_PER_H  # a smaller set point is not sliding
-    background: str = "off"  # slide tests: "off", "process" or "thread"
+    background: str = "off"  # slide tests: "off", "process", "thread" or "inline"
     test_depth_m: float = 90.0 * FT  # a stand: re-test after the hole moved this far
     test_mu_change: float = 0.03  # ... or μ_open moved this much
     test_dt_s: float = 0.005
@@ -504,6 +528,7 @@ class ToolFaceTuner:
             "mu_cased": cased,
             "test": None,  # the latest valid test row (axes + QUANTITIES)
             "test_request": None,  # [md_ft, mu_open] of the latest test submitted
+            "zones_ft": None,  # the latest open-hole profile [[top_ft, bottom_ft, mu], ...]
             "tests_started": 0, "tests_done": 0, "tests_failed": 0,
             "message": "",
         }
@@ -540,8 +565,11 @@ class ToolFaceTuner:
     # ------------------------------------------------------------------ the sample
     def update(self, time_s: float, bit_depth_m: float, hole_depth_m: float,
                rop_setpoint_m_s: float, mu_open: float, mu_cased: float = math.nan,
-               mu_open_sd: float = 0.0, mu_cased_sd: float = 0.0) -> TunerOutput:
-        """One sample (SI; module docstring); returns what is published now."""
+               mu_open_sd: float = 0.0, mu_cased_sd: float = 0.0,
+               open_hole_zones: Sequence[Sequence[float]] | None = None) -> TunerOutput:
+        """One sample (SI; module docstring); returns what is published now.
+        ``open_hole_zones``: the estimated open-hole profile ``[(top_m, bottom_m, mu), ...]``
+        for the slide tests (source B) only; the map is read at ``mu_open``."""
         s, st = self.settings, self._s
         for name, v in (("time_s", time_s), ("bit_depth_m", bit_depth_m),
                         ("hole_depth_m", hole_depth_m)):
@@ -558,11 +586,17 @@ class ToolFaceTuner:
             notes.append(f"mu_open {mu_open:g} (sd {mu_open_sd:g}) not used")
         if _usable(mu_cased, mu_cased_sd, s.max_mu_sd):
             st["mu_cased"] = float(mu_cased)
+        if open_hole_zones is not None:
+            st["zones_ft"] = _zones_ft(open_hole_zones)
         rop_fph = st["rop_m_s"] / FT_PER_H
         arrived = self._poll()
         if arrived:
             notes.append(arrived)
         self._maybe_test(md_ft, rop_fph)
+        if s.background == "inline":
+            arrived = self._poll()
+            if arrived:
+                notes.append(arrived)
         cand, source, outside = self._candidate(md_ft, rop_fph, st["mu_open"])
         published = False
         if cand is not None and _changed(st["published"], cand, s.hysteresis):
@@ -625,15 +659,16 @@ class ToolFaceTuner:
         if not due:
             return
         if self._executor is None:
-            self._executor = (_WorkerProcess() if s.background == "process"
-                              else cf.ThreadPoolExecutor(max_workers=1))
+            self._executor = {"process": _WorkerProcess, "inline": _InlineExecutor}.get(
+                s.background, lambda: cf.ThreadPoolExecutor(max_workers=1))()
             self._own_executor = True
         cased = st["mu_cased"] if math.isfinite(st["mu_cased"]) else None
         st["test_request"] = [md_ft, st["mu_open"]]
         st["tests_started"] += 1
+        profile = ({"open_hole_intervals": st["zones_ft"]} if st.get("zones_ft") else {})
         self._future = self._executor.submit(self._test_function, self.case, md_ft, rop_fph,
                                              st["mu_open"], cased, s.test_dt_s,
-                                             s.test_observe_s)
+                                             s.test_observe_s, **profile)
 
     def _poll(self) -> str:
         """Take a finished test's result; returns the problem with it ("" if none)."""
@@ -659,6 +694,36 @@ class ToolFaceTuner:
         st["test"] = {**{a: float(row[a]) for a in AXES},
                       **{q: float(row[q]) for q in QUANTITIES}}
         return ""
+
+
+class _InlineExecutor(cf.Executor):
+    """Runs each submitted call at once, in the caller (``background = "inline"``)."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future:
+        future: cf.Future = cf.Future()
+        future.set_running_or_notify_cancel()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # reported by _poll like a worker's failure
+            future.set_exception(exc)
+        return future
+
+
+def _zones_ft(zones: Sequence[Sequence[float]]) -> list[list[float]]:
+    """An open-hole profile [(top_m, bottom_m, mu)] checked and in ft, for the slide test;
+    an infinite bottom (the last zone continues below) is kept as the survey's end by the
+    case (1e6 ft)."""
+    out = []
+    for i, z in enumerate(zones):
+        if len(z) != 3:
+            raise DrillsimError(f"zone {i} must be (top_m, bottom_m, mu), got {z!r}",
+                                where="open_hole_zones")
+        top, bottom, mu = (float(v) for v in z)
+        if not (math.isfinite(top) and top >= 0.0 and bottom > top and 0.0 <= mu <= 2.0):
+            raise DrillsimError(f"zone {i} needs 0 <= top < bottom and mu in [0, 2], got "
+                                f"{z!r}", where="open_hole_zones")
+        out.append([top / FT, min(bottom / FT, 1e6), mu])
+    return out
 
 
 class _WorkerProcess(cf.Executor):

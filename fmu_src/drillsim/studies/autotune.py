@@ -5,10 +5,13 @@ the same scenario, and the bars of issue 17.
 **Tunings** (``autotune.method``, :func:`tuning_source`):
 
 * ``auto`` — the friction estimator (:mod:`drillsim.autotune.friction_estimator`) learns at
-  every connection; the tuner (:class:`drillsim.autotune.tuner.ToolFaceTuner`, the bundled τ
-  map ``appalachia_slide``) gives (K, T_d, τ) at the hole depth, the sliding ROP set point and
-  the estimated open-hole friction (length-mean of the zones,
-  :func:`drillsim.autotune.lateral.open_hole_mu`); a publication retunes the controller;
+  every connection; the tuner (:class:`drillsim.autotune.tuner.ToolFaceTuner`) runs the
+  simulator's own slide step test on the updated model at each connection (``"inline"``:
+  the case's string at the hole depth, the estimated cased factor and open-hole profile, the
+  sliding ROP set point, the case's time step, 900 s observed; ``TEST_DEPTH_FT``), and
+  corrects the bundled τ map ``appalachia_slide`` (read at the length-mean of the zones,
+  :func:`drillsim.autotune.lateral.open_hole_mu`) by it; a publication retunes the
+  controller;
 * ``once`` — the same at the first stand, then left;
 * ``analytical`` — the SCADA estimate of :mod:`drillsim.studies.slide_study`: τ of thesis
   Eq. 57 from the string delta torque of an off-bottom speed run on the plant at each
@@ -64,6 +67,8 @@ LAST_FT = 1000.0
 STD_REDUCTION = 0.30
 ORIENT_MWD_UPDATES = 2
 WALL_BUDGET_S = 900.0
+#: Re-test on the updated model once the hole is this much deeper (half a stand: every stand).
+TEST_DEPTH_FT = 45.0
 COLORS = {"auto": "tab:blue", "once": "tab:orange", "analytical": "tab:red",
           "operator": "tab:green"}
 
@@ -89,15 +94,18 @@ def operator_plant(ctx: StandContext) -> FopdtPlant:
                       1.0)
 
 
-def tuning_source(method: str, plan: LateralPlan) -> TuningSource:
-    """The tuning of ``autotune.method`` (module docstring)."""
+def tuning_source(method: str, plan: LateralPlan, case: Case) -> TuningSource:
+    """The tuning of ``autotune.method`` for the lateral of ``case`` (module docstring)."""
     if method in ("auto", "once"):
         from drillsim.autotune.tuner import ToolFaceTuner, TunerSettings
 
         settings = TunerSettings(prior_mu_open=plan.prior_friction_open_hole,
                                  prior_mu_cased=plan.prior_friction_cased,
-                                 default_rop_m_s=plan.slide_rop_ft_per_h * FT / 3600.0)
-        return TunerSource(ToolFaceTuner(TAU_MAP, settings), once=method == "once")
+                                 default_rop_m_s=plan.slide_rop_ft_per_h * FT / 3600.0,
+                                 background="inline", test_depth_m=TEST_DEPTH_FT * FT,
+                                 test_dt_s=float(case.value("solver", "dt_s")))
+        return TunerSource(ToolFaceTuner(TAU_MAP, settings, case=case), once=method == "once",
+                           profile=True)
     if method == "analytical":
         return analytical_plant
     if method == "operator":
@@ -109,7 +117,7 @@ def tuning_source(method: str, plan: LateralPlan) -> TuningSource:
 def run_lateral(case: Case, stands: int | None = None, progress: Any = None) -> Any:
     """Drill a case's lateral with the tuning of its ``autotune.method``."""
     plan = LateralPlan.from_case(case)
-    return LateralLoop(case, tuning_source(plan.method, plan), plan=plan,
+    return LateralLoop(case, tuning_source(plan.method, plan, case), plan=plan,
                        progress=progress).run(stands)
 
 
