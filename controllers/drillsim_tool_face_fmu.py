@@ -18,6 +18,9 @@ the wait are designed from the FOPDT model (``plant_gain``, ``dead_time``,
 ``drillsim.control.toolface_design.design_tool_face``; ``gain`` / ``settle_factor`` left at 0 take
 the designed values (and read back as them), a positive value overrides the design.
 ``predictor`` picks the law: the Smith predictor (default) or move and wait.
+``orient_overdrive`` (A, default 1 = off) and ``orient_threshold`` [deg] give the predictor law
+its shaped orienting move (an error above the threshold: A·gain·error now, a counter-move of
+(A−1)/A of it τ·ln(A/(A−1)) later; no decision in between; the wait law ignores them).
 
 Retune inputs ``plant_gain_in`` [-], ``dead_time_in`` [s], ``time_constant_in`` [s] (e.g. from
 ToolFaceTuner.fmu's ``plant_gain``, ``dead_time``, ``time_constant``): 0 (their start value) means
@@ -80,6 +83,11 @@ PARAMETERS = (
     ("settle_factor", "1", 0.0, "settle_factor", 1.0,
      "wait dead_time + settle_factor * time_constant after a move; 0: designed"),
     ("mwd_latency", "s", 5.0, "mwd_latency_s", 1.0, "MWD latency (sample time = arrival - it)"),
+    ("orient_overdrive", "1", 1.0, "orient_overdrive", 1.0,
+     "shaped orienting move (predictor law): move 1 turns overdrive * gain * error, a "
+     "counter-move tau*ln(A/(A-1)) later turns back (A-1)/A of it; >= 1, 1: off"),
+    ("orient_threshold", "deg", 30.0, "orient_threshold_deg", 1.0,
+     "tool-face error above which the orienting move is shaped"),
 )
 #: relative change of a retune input that redesigns the law
 RETUNE_TOLERANCE = ("retune_tolerance", "1", 0.01,

@@ -133,6 +133,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                               lo_open=True),
         "tool_face_settle_factor": Key(None, NUM, 0, 100, "override the designed wait "
                                        "(T_d + factor·τ)"),
+        "tool_face_orient_overdrive": Key(1.0, NUM, 1, 10, "shaped orienting move of the "
+                                          "predictor law: overdrive A (1: off)"),
+        "tool_face_orient_threshold_deg": Key(30.0, NUM, 0, 180, "shape the orienting move "
+                                              "only for a tool-face error above this"),
     },
     "mwd": {
         "update_period_s": Key(20.0, NUM, 0, 1e4, "tool-face update period", lo_open=True),

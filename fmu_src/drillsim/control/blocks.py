@@ -21,6 +21,7 @@ plant 1/(M s); see :func:`tune_rigid_body_pi`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -358,6 +359,12 @@ _IDLE = 0.0
 _PROFILE = 1.0  # commanding the speed profile
 _SETTLE = 2.0  # command 0, waiting for the top drive to stop, correcting if short
 
+# the shaped orienting move (ToolFaceController "orient")
+_ORIENT_NONE = 0.0
+_ORIENT_MOVE = 1.0  # move 1 (overdriven) under way
+_ORIENT_WAIT = 2.0  # move 1 done, waiting for the counter-move's start
+_ORIENT_COUNTER = 3.0  # the counter-move under way
+
 _STILL_TIME_S = 0.5  # the top drive counts as stopped after this long below settled speed
 MAX_TOOL_FACE_GAIN = 10.0  # largest tool-face gain (fraction of the error turned per move)
 
@@ -398,6 +405,34 @@ class ToolFaceController:
     without over-correcting; a model whose τ is too short predicts moves as done that are
     still on their way and over-corrects (the field's "chasing the tool face").
 
+    **Shaped orienting move** (predictor law only, ``orient_overdrive`` A > 1; the wait law
+    ignores both ``orient_*`` keywords). A decision with ``|e| > orient_threshold_deg`` turns
+    the top drive by ``A·g·e`` (move 1, measured turn Δθ₁, midpoint t₁), then a counter-move
+    of ``−(A−1)/A·Δθ₁`` whose profile midpoint is ``τ·ln(A/(A−1))`` after move 1's (input
+    shaping for the first-order plant; T_d delays both moves alike). On the model the tool
+    face then rises monotonically and arrives at the target ``MWD + g·K·e`` exactly at
+    ``t₁ + T_d + τ·ln(A/(A−1))`` and stays (0.69 τ for A = 2; one move of g·e needs
+    ``τ·ln(|e|/band)``, 1.9 τ from 100° into ±15°); the net turn is g·e. From the start of
+    move 1 to the end of the counter-move no MWD decision is taken (samples are recorded);
+    both moves enter the predictor's past moves like any other. Not shaped (an ordinary
+    move) when τ = 0 or ``τ·ln(A/(A−1))`` is shorter than move 1 takes (its profile plus the
+    0.5 s stop check). The counter-move starts no earlier than move 1 has ended (late if
+    move 1 needed corrections); it is skipped when below ``angle_tolerance_deg``. Its delay
+    is fixed at the decision and its angle at the end of move 1: a :meth:`retune` during the
+    sequence changes neither. A set point turned off abandons the sequence. Model error
+    (docs/tool_face_control.md): with the model τ r times the plant's the tool face peaks
+    at ``A·(1 − ((A−1)/A)^r)`` of the way (A = 2, r = 2: 1.5, an overshoot of half the
+    error), with r < 1 it stops short and creeps in (r = 0.5: 59 % of the way at the
+    counter-move). So that such a residual is not shaped again (with r = 2 each sequence
+    would overshoot the last: a slowly decaying swing), a sequence is followed by ordinary
+    moves until the set point changes by more than the deadband, control is switched off
+    and on, or :attr:`memory_s` has passed; with a right model there is no residual to
+    shape. ``orient_threshold_deg`` (default 30°, twice a ±15° band): below it one
+    move of g·e enters ±15° within τ·ln 2 = 0.69 τ, as soon as the A = 2 sequence ends, so
+    shaping would gain little while blinding the law to MWD for 0.69 τ and risking an
+    overshoot of up to half the error with a model τ 2× too long; these small errors are
+    the holding corrections (reactive-torque drift), the large ones the orienting moves.
+
     ``active=False`` or a NaN set point disables control (output 0, any move abandoned); a
     NaN MWD value means "no sample yet". Output is 0 whenever no move is under way.
 
@@ -430,7 +465,12 @@ class ToolFaceController:
     direction (±1), command [rad/s], settle_time, move_start, still_time [s], corrections,
     moves; ``pending``: the predictor's past moves, a list of [t_i s, Δθ_i rad]; ``design``:
     the active model and law (plant_gain, dead_time_s, time_constant_s, gain,
-    settle_factor) and the retunes so far.
+    settle_factor) and the retunes so far. Shaped orienting move: orient (0 none, 1 move 1,
+    2 waiting for the counter-move, 3 counter-move), orient_delay [s], orient_time (the
+    counter-move's start) [s], orient_angle [rad], orient_mid (move 1's profile midpoint,
+    NaN until its profile ended) [s], orient_sp (set point of the last shaped decision
+    [deg], NaN none), orient_end (when that sequence ended) [s]; a state without them
+    restores as "no sequence".
     """
 
     _KEYS = (
@@ -451,6 +491,9 @@ class ToolFaceController:
         "corrections",
         "moves",
     )
+    #: state of the shaped orienting move (optional in set_state: default no sequence)
+    _ORIENT_KEYS = ("orient", "orient_delay", "orient_time", "orient_angle", "orient_mid",
+                    "orient_sp", "orient_end")
 
     def __init__(
         self,
@@ -470,6 +513,8 @@ class ToolFaceController:
         mwd_latency_s: float = 0.0,
         predictor: bool = False,
         plant_gain: float = 1.0,
+        orient_overdrive: float = 1.0,
+        orient_threshold_deg: float = 30.0,
     ) -> None:
         def nonneg(v: float, name: str) -> float:
             x = _finite(v, name)
@@ -506,6 +551,12 @@ class ToolFaceController:
                                 where="predictor")
         self.predictor = bool(predictor)
         self.plant_gain = _positive(plant_gain, "plant_gain")
+        a = _finite(orient_overdrive, "orient_overdrive")
+        if a < 1.0:
+            raise DrillsimError(f"orient_overdrive must be >= 1 (1: off), got "
+                                f"{orient_overdrive!r}", where="orient_overdrive")
+        self.orient_overdrive = a
+        self.orient_threshold_deg = nonneg(orient_threshold_deg, "orient_threshold_deg")
         self.design: Any = None  # the ToolFaceDesign of from_design / the last retune
         self._redesign: dict[str, Any] | None = None  # how from_design designed it
         self.retunes = 0
@@ -523,6 +574,9 @@ class ToolFaceController:
         law.update({k: v for k, v in hand.items() if v is not None})
         ctl = cls(**law)
         ctl.design = design
+        if hasattr(design, "orient_overdrive"):  # the orienting keywords actually in force
+            ctl.design = dataclasses.replace(design, orient_overdrive=ctl.orient_overdrive,
+                                             orient_threshold_deg=ctl.orient_threshold_deg)
         ctl._redesign = {"mwd_period_s": design.mwd_period_s,
                          "mwd_latency_s": design.mwd_latency_s,
                          "phase_margin_deg": design.target_phase_margin_deg,
@@ -563,8 +617,9 @@ class ToolFaceController:
         old_wait = self.wait_s
         self.plant_gain, self.dead_time_s, self.time_constant_s = k, td, tau
         self.gain, self.settle_factor = float(gain), float(factor)
-        if design is not None:
-            self.design = design
+        if design is not None:  # the shaped orienting move is not designed: it stays
+            self.design = dataclasses.replace(design, orient_overdrive=self.orient_overdrive,
+                                              orient_threshold_deg=self.orient_threshold_deg)
         self.retunes += 1
         s = self._s
         if s["mode"] == _IDLE:
@@ -613,6 +668,11 @@ class ToolFaceController:
         """True while a top-drive move (profile or settling) is under way."""
         return self._s["mode"] != _IDLE
 
+    @property
+    def orienting(self) -> bool:
+        """True from the start of a shaped orienting move to the end of its counter-move."""
+        return self._s["orient"] != _ORIENT_NONE
+
     def reset(self) -> None:
         """Idle, no MWD sample seen, clock 0."""
         self._s: dict[str, float] = {
@@ -632,14 +692,60 @@ class ToolFaceController:
             "still_time": 0.0,
             "corrections": 0.0,
             "moves": 0.0,
+            **self._no_orient(),
+            "orient_sp": math.nan,
+            "orient_end": -math.inf,
         }
         self._pending: list[list[float]] = []
+
+    @staticmethod
+    def _no_orient() -> dict[str, float]:
+        return {"orient": _ORIENT_NONE, "orient_delay": 0.0, "orient_time": math.nan,
+                "orient_angle": 0.0, "orient_mid": math.nan}
+
+    def _may_shape(self, sp: float) -> bool:
+        """Not the residual of the last shaped sequence: a new set point (by more than the
+        deadband), control switched on since, or that sequence is :attr:`memory_s` old."""
+        s = self._s
+        return (math.isnan(s["orient_sp"])
+                or abs(wrap_angle_deg(sp - s["orient_sp"])) > self.deadband_deg
+                or s["clock"] - s["orient_end"] > self.memory_s)
+
+    def _move_time_s(self, angle_rad: float) -> float:
+        """Duration of the speed profile turning ``angle_rad`` [s] (trapezoid/triangle)."""
+        x, v, a = abs(angle_rad), self.max_speed, self.acceleration
+        if x >= v * v / a:
+            return x / v + v / a
+        return 2.0 * math.sqrt(x / a)
+
+    def orient_delay_s(self, move_rad: float) -> float:
+        """Time from move 1's midpoint to the counter-move's of a shaped orienting move of
+        ``move_rad`` (move 1) [s]; 0: not shaped (off, wait law, τ = 0 or too short)."""
+        a, tau = self.orient_overdrive, self.time_constant_s
+        if not self.predictor or a <= 1.0 or tau <= 0.0:
+            return 0.0
+        delay = tau * math.log(a / (a - 1.0))
+        return delay if delay >= self._move_time_s(move_rad) + _STILL_TIME_S else 0.0
 
     def _end_move(self, theta: float) -> float:
         s = self._s
         if self.predictor and s["mode"] != _IDLE:
             self._pending.append([0.5 * (s["move_start"] + s["clock"]),
                                   theta - s["move_theta0"]])
+        if s["orient"] == _ORIENT_MOVE and s["mode"] != _IDLE:  # schedule the counter-move
+            a = self.orient_overdrive
+            angle = -(a - 1.0) / a * (theta - s["move_theta0"])
+            if abs(angle) > self.angle_tolerance:
+                mid = s["orient_mid"]
+                if math.isnan(mid):  # the profile never ended (timeout): its midpoint so far
+                    mid = 0.5 * (s["move_start"] + s["clock"])
+                s["orient"], s["orient_angle"] = _ORIENT_WAIT, angle
+                s["orient_time"] = mid + s["orient_delay"] - 0.5 * self._move_time_s(angle)
+            else:
+                s.update(self._no_orient())
+        elif s["orient"] == _ORIENT_COUNTER:
+            s.update(self._no_orient())
+            s["orient_end"] = s["clock"]
         s["mode"] = _IDLE
         s["command"] = 0.0
         s["settle_time"] = s["clock"] + self.wait_s
@@ -715,18 +821,41 @@ class ToolFaceController:
                 settled = s["mode"] == _IDLE and taken >= s["settle_time"] - 1e-9
                 s["sample_valid"] = 1.0 if settled else 0.0
 
-        # 2. No set point: no control.
+        # 2. No set point: no control (a shaped orienting move is abandoned).
         if math.isnan(sp):
+            s["orient_sp"] = math.nan  # control off: the next orienting move is a new one
+            if s["orient"] != _ORIENT_NONE:
+                s.update(self._no_orient())
             return self._end_move(theta) if self.moving else 0.0
 
-        # 3. Idle: act on a trusted sample.
-        if s["mode"] == _IDLE:
+        # 3. Idle: act on a trusted sample (or, in a shaped move, turn the counter-move).
+        if s["mode"] == _IDLE and s["orient"] == _ORIENT_WAIT:
+            if s["clock"] < s["orient_time"] - 1e-9:
+                return 0.0  # no MWD decision while the sequence is under way
+            s["orient"] = _ORIENT_COUNTER
+            s["target"] = theta + s["orient_angle"]
+            s["move_theta0"] = theta
+            s["moves"] += 1.0
+            s["move_start"] = s["clock"]
+            s["corrections"] = 0.0
+            s["sample_valid"] = 0.0
+            s["settle_time"] = math.inf
+            self._start_profile(theta)
+        elif s["mode"] == _IDLE:
             if not (s["sample_valid"] and not math.isnan(s["mwd"])):
                 return 0.0
             e = wrap_angle_deg(sp - self.predicted_tool_face_deg())
             if abs(e) <= self.deadband_deg:
                 return 0.0
-            s["target"] = theta + self.gain * e * DEG
+            move = self.gain * e * DEG
+            if abs(e) > self.orient_threshold_deg and self._may_shape(sp):
+                delay = self.orient_delay_s(self.orient_overdrive * move)
+                if delay > 0.0:  # shaped: move 1 overdriven, the counter-move later
+                    s.update(self._no_orient())
+                    s["orient"], s["orient_delay"] = _ORIENT_MOVE, delay
+                    s["orient_sp"] = sp
+                    move *= self.orient_overdrive
+            s["target"] = theta + move
             s["move_theta0"] = theta
             s["moves"] += 1.0
             s["move_start"] = s["clock"]
@@ -740,7 +869,11 @@ class ToolFaceController:
 
         # 4. Profile.
         if s["mode"] == _PROFILE:
-            return self._profile(dt)
+            command = self._profile(dt)
+            if s["mode"] == _SETTLE and s["orient"] == _ORIENT_MOVE and math.isnan(
+                    s["orient_mid"]):  # move 1's profile has landed: its midpoint
+                s["orient_mid"] = 0.5 * (s["move_start"] + s["clock"])
+            return command
 
         # 5. Settle: command 0 until the top drive is still, then check the measured angle.
         s["command"] = 0.0
@@ -779,4 +912,6 @@ class ToolFaceController:
             self.settle_factor = d["settle_factor"]
             self.retunes = int(design.get("retunes", 0))
         self._s = {k: float(state[k]) for k in self._KEYS}
+        blank = {**self._no_orient(), "orient_sp": math.nan, "orient_end": -math.inf}
+        self._s.update({k: float(state.get(k, v)) for k, v in blank.items()})
         self._pending = [[float(t), float(a)] for t, a in state.get("pending", [])]

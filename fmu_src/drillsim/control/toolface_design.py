@@ -43,7 +43,7 @@ keywords that mirror ``ToolFaceController``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -242,6 +242,10 @@ class ToolFaceDesign:
     mwd_period_s: float
     mwd_latency_s: float
     method: str = "designed"
+    #: shaped orienting move of the predictor law (ToolFaceController): overdrive A (1: off)
+    orient_overdrive: float = 1.0
+    #: ... and the tool-face error above which it shapes [deg]
+    orient_threshold_deg: float = 30.0
 
     @property
     def wait_s(self) -> float:
@@ -268,7 +272,8 @@ class ToolFaceDesign:
                 "time_constant_s": self.plant.time_constant_s,
                 "gain": self.gain, "settle_factor": self.settle_factor,
                 "mwd_latency_s": self.mwd_latency_s, "predictor": self.predictor,
-                "plant_gain": self.plant.gain}
+                "plant_gain": self.plant.gain, "orient_overdrive": self.orient_overdrive,
+                "orient_threshold_deg": self.orient_threshold_deg}
 
     def summary(self) -> dict[str, Any]:
         return {"law": "predictor" if self.predictor else "wait",
@@ -361,7 +366,9 @@ def design_from_case(case: Case) -> ToolFaceDesign:
 
     Needs ``tool_face_dead_time_s`` and ``tool_face_time_constant_s`` (error naming them
     otherwise); ``tool_face_gain`` / ``tool_face_settle_factor``, when set, override the
-    designed values (the margins reported are then those of the overridden loop).
+    designed values (the margins reported are then those of the overridden loop);
+    ``tool_face_orient_overdrive`` / ``tool_face_orient_threshold_deg`` are carried to the
+    controller (its shaped orienting move; they do not change the design's margins).
     """
     ctl = case.values["controllers"]
     td, tau = ctl["tool_face_dead_time_s"], ctl["tool_face_time_constant_s"]
@@ -380,9 +387,10 @@ def design_from_case(case: Case) -> ToolFaceDesign:
                               phase_margin_deg=ctl["tool_face_phase_margin_deg"],
                               law=ctl["tool_face_law"])
     gain, factor = ctl["tool_face_gain"], ctl["tool_face_settle_factor"]
-    if gain is None and factor is None:
-        return design
-    return override_design(design, gain=gain, settle_factor=factor)
+    if gain is not None or factor is not None:
+        design = override_design(design, gain=gain, settle_factor=factor)
+    return replace(design, orient_overdrive=float(ctl["tool_face_orient_overdrive"]),
+                   orient_threshold_deg=float(ctl["tool_face_orient_threshold_deg"]))
 
 
 def override_design(design: ToolFaceDesign, *, gain: float | None = None,
@@ -395,6 +403,8 @@ def override_design(design: ToolFaceDesign, *, gain: float | None = None,
     move = move_time_s(90.0 / plant.gain)
     h, delay = _timing(plant, design.predictor, factor, design.mwd_period_s,
                        design.mwd_latency_s, move)
-    return _finish(plant, design.predictor, g, factor, h, delay,
+    done = _finish(plant, design.predictor, g, factor, h, delay,
                    design.target_phase_margin_deg, design.mwd_period_s, design.mwd_latency_s,
                    15.0 / 90.0, "set by hand")
+    return replace(done, orient_overdrive=design.orient_overdrive,
+                   orient_threshold_deg=design.orient_threshold_deg)

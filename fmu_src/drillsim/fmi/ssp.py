@@ -859,6 +859,10 @@ def _write_standard_systems(fmus: Path, out: Path, step: float, plants: _Plants
             case.values["controllers"]["tool_face_phase_margin_deg"],
         "ToolFaceController.predictor":
             case.values["controllers"]["tool_face_law"] == "predictor",
+        "ToolFaceController.orient_overdrive":
+            case.values["controllers"]["tool_face_orient_overdrive"],
+        "ToolFaceController.orient_threshold":
+            case.values["controllers"]["tool_face_orient_threshold_deg"],
         # no tuner in these systems: the retune inputs are held at 0 ("keep the design")
         **{f"ToolFaceController.{k}": 0.0
            for k in ("plant_gain_in", "dead_time_in", "time_constant_in")},
@@ -925,6 +929,8 @@ def _lateral_system(fmus: Path, out: Path, step: float, plants: _Plants) -> Path
             "ToolFaceController.mwd_update_period": mwd["update_period_s"],
             "ToolFaceController.phase_margin": ctl["tool_face_phase_margin_deg"],
             "ToolFaceController.predictor": ctl["tool_face_law"] == "predictor",
+            "ToolFaceController.orient_overdrive": ctl["tool_face_orient_overdrive"],
+            "ToolFaceController.orient_threshold": ctl["tool_face_orient_threshold_deg"],
             "DrillString.mwd_update_period": mwd["update_period_s"],
             "DrillString.mwd_latency": mwd["latency_s"],
             "FrictionEstimator.case": LATERAL_PRIOR_CASE,
