@@ -741,8 +741,9 @@ class ToolFaceController:
                     mid = 0.5 * (s["move_start"] + s["clock"])
                 s["orient"], s["orient_angle"] = _ORIENT_WAIT, angle
                 s["orient_time"] = mid + s["orient_delay"] - 0.5 * self._move_time_s(angle)
-            else:
+            else:  # nothing to turn back: the sequence ends with move 1
                 s.update(self._no_orient())
+                s["orient_end"] = s["clock"]
         elif s["orient"] == _ORIENT_COUNTER:
             s.update(self._no_orient())
             s["orient_end"] = s["clock"]
