@@ -12,7 +12,7 @@ from pathlib import Path
 from drillsim.errors import DrillsimError, SimulationError
 from drillsim.studies.autotune import study_autotune
 from drillsim.studies.lumped import study_lumped
-from drillsim.studies.report import Context, Report, render_markdown
+from drillsim.studies.report import Context, Report, render_markdown, update_markdown
 from drillsim.studies.rocking_study import study_rocking
 from drillsim.studies.slide_study import study_slide_control
 from drillsim.studies.table52 import study_table52
@@ -52,12 +52,14 @@ STUDIES: dict[str, Callable[[Path, Context], Report]] = {
 def run_studies(names: Sequence[str], out: Path, *, workers: int | None = None,
                 scheduler: str | None = None, progress: bool = False,
                 markdown: bool = False) -> list[Report]:
-    """Run studies into ``out/NAME/`` (or ``out/validation/NAME/`` + ``out/validation.md``)."""
+    """Run studies into ``out/NAME/`` (or ``out/validation/NAME/`` + ``out/validation.md``;
+    with a subset of the studies, their sections of an existing validation.md are replaced)."""
     unknown = [n for n in names if n not in STUDIES]
     if unknown:
         raise DrillsimError(f"unknown study {unknown[0]!r}; known: {', '.join(STUDIES)}",
                             where="study")
-    markdown = markdown or list(names) == list(STUDIES)
+    everything = list(names) == list(STUDIES)
+    markdown = markdown or everything
     root = Path(out) / "validation" if markdown else Path(out)
     ctx = Context(workers=workers, scheduler=scheduler, progress=progress)
     reports = []
@@ -79,7 +81,10 @@ def run_studies(names: Sequence[str], out: Path, *, workers: int | None = None,
         ctx.close()
     if markdown:
         md = Path(out) / "validation.md"
-        render_markdown(reports, md)
+        if everything or not md.exists():
+            render_markdown(reports, md)
+        else:  # a subset: its sections replaced, the other studies' kept
+            update_markdown(reports, md)
         print(f"wrote {md}")
     return reports
 
