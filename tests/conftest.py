@@ -6,9 +6,13 @@ Unit factors and material constants are written out here on purpose, independent
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
-from collections.abc import Callable, Iterable
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +43,8 @@ RHO_MUD_10PPG = 10.0 * PPG  # kg/m³
 C_AXIAL = math.sqrt(E_STEEL / RHO_STEEL)  # m/s
 C_TORSION = math.sqrt(G_STEEL / RHO_STEEL)  # m/s
 
-BUNDLED_STRINGS = (Path(__file__).resolve().parents[1] / "fmu_src" / "drillsim" / "examples"
-                   / "strings")
+ROOT = Path(__file__).resolve().parents[1]  # the repository
+BUNDLED_STRINGS = ROOT / "fmu_src" / "drillsim" / "examples" / "strings"
 
 # 5 in × 4.276 in drill pipe (strings #1-#3)
 DP = {"od_in": 5.0, "id_in": 4.276, "contact_in": 6.5}
@@ -132,3 +136,116 @@ def lateral_case():
 
     return parse_case(case_dict(well={"survey": "lateral", "hole_depth_ft": 5100.0},
                                 string={"components": "string1_dp_motor"}))
+
+
+# --------------------------------------------------------------------------- pytest-xdist
+# The README's command runs the suite on every core (pytest-xdist, ``--dist loadgroup``). A
+# test that uses a module- or class-scoped fixture, or a session fixture of a test module,
+# goes to the same worker as every other user of that fixture, so the fixture is still built
+# once; the other tests are handed out one by one. The shared builds below are built once per
+# run whatever the worker, under a file lock.
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the marks
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under pytest-xdist's loadgroup, group each test (``xdist_group``) by the test modules
+    that register its module-, class- or session-scoped fixtures (a fixture imported into
+    another module is registered, and built, there again)."""
+    if not getattr(config.option, "loadgroup", False):  # set in the workers
+        return
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        owners = set()
+        for defs in info.name2fixturedefs.values():  # every fixture the test needs, closed
+            fixdef = defs[-1]  # the one this test gets
+            module = fixdef.baseid.split("::")[0]  # conftest.py's: its folder; plugins': ""
+            if fixdef.scope != "function" and module.endswith(".py"):
+                owners.add(Path(module).stem)
+        if owners:
+            item.add_marker(pytest.mark.xdist_group("+".join(sorted(owners))))
+
+
+def _run_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder of this test run that every xdist worker of it sees (the parent of the
+    workers' base temps), else the session's base temp."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@contextlib.contextmanager
+def _run_lock(tmp_path_factory: pytest.TempPathFactory, name: str) -> Iterator[Path]:
+    """An exclusive lock on ``name`` for this run (all xdist workers); yields the shared
+    folder ``name`` in the run folder. Without ``fcntl`` (Windows) the folder is per worker."""
+    try:
+        import fcntl
+    except ImportError:  # each worker builds its own
+        folder = tmp_path_factory.getbasetemp() / name
+        folder.mkdir(exist_ok=True)
+        yield folder
+        return
+    folder = _run_folder(tmp_path_factory) / name
+    folder.mkdir(exist_ok=True)
+    with open(folder.with_suffix(".lock"), "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield folder
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def once_per_run(tmp_path_factory: pytest.TempPathFactory, name: str,
+                 make: Callable[[Path], str]) -> tuple[Path, str]:
+    """``make(folder)`` once per test run for ``name`` (the first xdist worker to ask does it,
+    the others wait for it); returns (folder, the text ``make`` returned). A failure fails
+    every later caller with its message, without trying again."""
+    with _run_lock(tmp_path_factory, name) as folder:
+        done, failed = folder.with_suffix(".done"), folder.with_suffix(".failed")
+        if failed.is_file():
+            pytest.fail(f"{name}, made earlier in this run, failed:\n"
+                        + failed.read_text(encoding="utf-8"))
+        if not done.is_file():
+            try:
+                note = make(folder)
+            except (Exception, pytest.fail.Exception) as exc:
+                failed.write_text(f"{type(exc).__name__}: {exc}", encoding="utf-8")
+                raise
+            done.write_text(note, encoding="utf-8")
+        return folder, done.read_text(encoding="utf-8")
+
+
+def build_fmus_once(tmp_path_factory: pytest.TempPathFactory, name: str,
+                    build_args: list[str], timeout: float = 600.0, in_out: bool = False,
+                    systems: bool = True) -> tuple[Path, Path, list[str]]:
+    """``build_fmu.py --out FOLDER/fmu BUILD_ARGS`` (a subprocess; working directory the
+    repository, or with ``in_out`` the output folder) and, with ``systems``, the standard
+    systems (``drillsim.fmi.ssp.standard_systems``) in ``FOLDER/ssp``, once per test run
+    (:func:`once_per_run`); returns (FMU folder, SSP folder, the systems' file names in the
+    order written). The folders are shared: copy a file before changing it."""
+
+    def make(folder: Path) -> str:
+        fmu_dir = folder / "fmu"
+        fmu_dir.mkdir(exist_ok=True)
+        proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out",
+                               str(fmu_dir), *build_args], cwd=fmu_dir if in_out else ROOT,
+                              capture_output=True, text=True, timeout=timeout)
+        if proc.returncode != 0:
+            pytest.fail(f"build_fmu.py failed:\n{proc.stdout[-1000:]}{proc.stderr[-3000:]}")
+        if not systems:
+            return ""
+        from drillsim.fmi.ssp import standard_systems
+
+        return "\n".join(p.name for p in standard_systems(fmu_dir, folder / "ssp"))
+
+    folder, names = once_per_run(tmp_path_factory, name, make)
+    return folder / "fmu", folder / "ssp", names.split("\n") if names else []
+
+
+@pytest.fixture(scope="session")
+def standard_fmus_linux64(tmp_path_factory: pytest.TempPathFactory
+                          ) -> tuple[Path, Path, list[str]]:
+    """(FMU folder, SSP folder, systems): ``build_fmu.py --platforms linux64`` (native plants,
+    pythonfmu blocks) and the standard systems, built once per run for every test file that
+    runs them (test_ssp_portable, test_byoc, test_native_fmu). Read-only."""
+    return build_fmus_once(tmp_path_factory, "standard_fmus_linux64", ["--platforms", "linux64"])

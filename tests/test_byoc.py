@@ -90,19 +90,12 @@ def acme(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="module")
-def rotary_step(tmp_path_factory) -> Path:
-    """The project's FMUs (build_fmu.py in a subprocess) and rotary_step.ssp, as in
-    tests/test_cosim.py."""
-    fmu_dir = tmp_path_factory.mktemp("fmu")
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(fmu_dir),
-                           "--platforms", "linux64"],  # every platform: test_cosim
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
-    if proc.returncode != 0:
-        pytest.fail(f"build_fmu.py failed:\n{proc.stderr[-3000:]}")
-    from drillsim.fmi.ssp import standard_systems
-
-    paths = standard_systems(fmu_dir, tmp_path_factory.mktemp("systems"))
-    return next(p for p in paths if p.name == "rotary_step.ssp")
+def rotary_step(standard_fmus_linux64) -> Path:
+    """The project's FMUs (build_fmu.py in a subprocess, linux64; every platform:
+    test_cosim) and rotary_step.ssp, the run's shared build (tests/conftest.py; read-only)."""
+    _, ssp_dir, names = standard_fmus_linux64
+    assert "rotary_step.ssp" in names
+    return ssp_dir / "rotary_step.ssp"
 
 
 _RUN = r"""

@@ -425,18 +425,12 @@ def real_systems(tmp_path_factory) -> Path:
     script = ROOT / "build_fmu.py"
     if not script.is_file():
         pytest.skip("build_fmu.py is not there yet")
-    fmu_dir = tmp_path_factory.mktemp("fmu")
-    proc = subprocess.run([sys.executable, str(script), "--out", str(fmu_dir)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
-    if proc.returncode != 0:
-        pytest.fail(f"build_fmu.py failed:\n{proc.stderr[-3000:]}")
-    from drillsim.fmi.ssp import standard_systems
+    from conftest import build_fmus_once
 
-    ssp_dir = tmp_path_factory.mktemp("ssp")
-    paths = standard_systems(fmu_dir, ssp_dir)
-    assert [p.name for p in paths] == ["rotary_step.ssp", "drill_ahead.ssp",
-                                       "slide_toolface.ssp", "slide_rocking.ssp",
-                                       "drill_lateral_autotune.ssp"]
+    # every platform (the others build linux64 only); built once per run, read-only
+    _, ssp_dir, names = build_fmus_once(tmp_path_factory, "standard_fmus_all", [], timeout=300)
+    assert names == ["rotary_step.ssp", "drill_ahead.ssp", "slide_toolface.ssp",
+                     "slide_rocking.ssp", "drill_lateral_autotune.ssp"]
     return ssp_dir
 
 

@@ -142,14 +142,15 @@ def run_fmu_script(code: str, cwd: Path, timeout: float = 180.0) -> dict[str, An
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("fmus")
-    # the pythonfmu plants (build_fmu.py --python-plants); the native ones: test_native_fmu.py
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out),
-                           "--python-plants", "--platforms", "linux64"],
-                          capture_output=True, text=True, timeout=300, cwd=out)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    from conftest import build_fmus_once
+
+    # the pythonfmu plants (build_fmu.py --python-plants); the native ones: test_native_fmu.py.
+    # Built once per run for the modules that import this fixture too (tests/conftest.py).
+    out, _, _ = build_fmus_once(tmp_path_factory, "python_plant_fmus",
+                                ["--python-plants", "--platforms", "linux64"], timeout=300,
+                                in_out=True, systems=False)
     for name in FMUS:
-        assert (out / f"{name}.fmu").is_file(), proc.stdout
+        assert (out / f"{name}.fmu").is_file(), sorted(p.name for p in out.iterdir())
     return out
 
 

@@ -877,16 +877,10 @@ def pythonfmu_host_environment() -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def standard_systems(tmp_path_factory) -> Path:
-    """build_fmu.py's FMUs (native plants, pythonfmu blocks) and the standard systems."""
-    from drillsim.fmi.ssp import standard_systems as write_systems
-
-    out = tmp_path_factory.mktemp("build")
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out),
-                           "--platforms", "linux64"], capture_output=True, text=True, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    write_systems(out, out / "systems")
-    return out / "systems"
+def standard_systems(standard_fmus_linux64) -> Path:
+    """build_fmu.py's FMUs (native plants, pythonfmu blocks; linux64) and the standard
+    systems, the run's shared build (tests/conftest.py; read-only)."""
+    return standard_fmus_linux64[1]
 
 
 def test_omsimulator_runs_the_standard_systems_with_pythonfmu_blocks(standard_systems,

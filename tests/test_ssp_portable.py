@@ -10,8 +10,9 @@
   runs the stock ``slide_toolface.ssp`` and ``rotary_step.ssp`` unchanged, with no
   algebraic loop, and ends where ``drillsim cosim`` ends.
 
-The FMUs are built once per module (build_fmu.py in a subprocess); every run that loads
-pythonfmu FMUs happens in a subprocess (module cache, exit-time aborts: docs/fmu_hosts.md).
+The FMUs are built once per test run (build_fmu.py in a subprocess, tests/conftest.py);
+every run that loads pythonfmu FMUs happens in a subprocess (module cache, exit-time aborts:
+docs/fmu_hosts.md).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from drillsim.fmi.ssp import NS, PARAMETER_SET, PARAMETER_SET_NAME, read_ssp, standard_systems
+from drillsim.fmi.ssp import NS, PARAMETER_SET, PARAMETER_SET_NAME, read_ssp
 
 ROOT = Path(__file__).resolve().parents[1]
 OMS_TARBALL = Path(os.environ.get("DRILLSIM_OMSIMULATOR", ROOT.parent / "shared" / "tools"
@@ -43,17 +44,11 @@ EXIT_ABORTS = ("corrupted double-linked list", "corrupted unsorted chunks", "fre
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory) -> tuple[Path, Path]:
-    """(FMU folder, SSP folder): build_fmu.py's FMUs and the standard systems."""
-    fmu_dir = tmp_path_factory.mktemp("fmu")
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(fmu_dir),
-                           "--platforms", "linux64"],  # every platform: test_cosim
-                          cwd=ROOT, capture_output=True, text=True, timeout=600)
-    if proc.returncode != 0:
-        pytest.fail(f"build_fmu.py failed:\n{proc.stderr[-3000:]}")
-    ssp_dir = tmp_path_factory.mktemp("ssp")
-    paths = standard_systems(fmu_dir, ssp_dir)
-    assert [p.name for p in paths] == list(SYSTEMS)
+def built(standard_fmus_linux64) -> tuple[Path, Path]:
+    """(FMU folder, SSP folder): build_fmu.py's FMUs (linux64; every platform: test_cosim)
+    and the standard systems, the run's shared build (tests/conftest.py; read-only)."""
+    fmu_dir, ssp_dir, names = standard_fmus_linux64
+    assert names == list(SYSTEMS)
     return fmu_dir, ssp_dir
 
 
