@@ -106,17 +106,41 @@ def test_estimator_learns_at_the_connection_and_the_controller_is_retuned(auto_r
     assert res.records[1].hole_start_ft == res.records[0].hole_end_ft
 
 
-def test_tuned_once_keeps_its_first_values(short_case):
+def test_tuned_once_keeps_its_first_values_from_a_test_on_the_estimated_profile(short_case):
     """The ``once`` variant retunes at the first stand only: the second stand's slide runs on
-    the first stand's (K, T_d, τ)."""
+    the first stand's (K, T_d, τ). Those come from the tuner's slide test on the updated
+    model (inline, as the study's): the test gets the estimator's open-hole zones in ft —
+    not the plant's friction intervals — and its level (here 1.3 × the map's τ) is used."""
     plan = LateralPlan.from_case(short_case)
-    loop = LateralLoop(short_case, TunerSource(_tuner(plan), once=True), plan=plan)
+    calls = []
+
+    def recording_test(case, md_ft, rop, mu_open, mu_cased, dt_s, observe_s, **kw):
+        calls.append({"md_ft": md_ft, "mu_open": mu_open, "mu_cased": mu_cased, **kw})
+        at, _ = tuner.table.lookup(md_ft, rop, mu_open)
+        return {"md_ft": md_ft, "rop_ft_per_h_set": rop, "mu_open": mu_open, "valid": True,
+                "dead_time_s": at["dead_time_s"], "time_constant_s": 1.3
+                * at["time_constant_s"], "plant_gain": at["plant_gain"]}
+
+    tuner = ToolFaceTuner("appalachia_slide", TunerSettings(
+        prior_mu_open=plan.prior_friction_open_hole, background="inline",
+        default_rop_m_s=plan.slide_rop_ft_per_h * 0.3048 / 3600.0), case=short_case,
+        test_function=recording_test)
+    loop = LateralLoop(short_case, TunerSource(tuner, once=True, profile=True), plan=plan)
     res = loop.run()
     r0, r1 = res.records
     assert r0.retuned and not r1.retuned
     assert (r1.plant_gain, r1.dead_time_s, r1.time_constant_s) == (
         r0.plant_gain, r0.dead_time_s, r0.time_constant_s)
     assert loop.controller.retunes == 1
+    assert len(calls) == 1 and r0.notes["source"] == "map+test"
+    zones = calls[0]["open_hole_intervals"]
+    assert zones and zones[0][0] == pytest.approx(5000.0)  # from the shoe down
+    assert all(0.1 < mu < 0.5 for _, _, mu in zones)
+    assert zones != short_case.value("friction", "intervals")
+    assert calls[0]["mu_cased"] == pytest.approx(r0.mu_cased)
+    expect, _ = tuner.table.lookup(r0.slide_bit_depth_ft, plan.slide_rop_ft_per_h,
+                                   r0.notes["mu_open"])
+    assert r0.time_constant_s == pytest.approx(1.3 * expect["time_constant_s"], rel=1e-3)
 
 
 def test_drillsim_run_drills_the_lateral(tmp_path):
