@@ -14,8 +14,10 @@ slide tests).
 
 Parameters: ``tau_map`` (a map CSV: a path, or a bundled map name, default ``appalachia_slide``:
 the Appalachia well's map of the ``tau_map`` study), ``policy`` outside the grid (``clamp``,
-``linear`` or ``error``), ``background`` slide tests (``off``, ``thread`` or ``process``; a
-process needs a master whose Python can start one, e.g. fmpy) on ``case``, and the Real
+``linear`` or ``error``), ``background`` slide tests (``off``, ``thread``, ``process`` or
+``inline``; a process needs a master whose Python can start one, e.g. fmpy; ``inline`` runs
+the test inside the doStep that starts it, deterministic, but that doStep takes the test's
+5–20 s of wall time) on ``case``, and the Real
 settings of ``drillsim.autotune.tuner.TunerSettings`` by the names below (SI).
 
 Invalid grid points of the map are filled from the nearest valid one and listed in a warning at
@@ -78,7 +80,7 @@ PARAMETERS = (
 STRINGS = (
     ("tau_map", "appalachia_slide", "tau map CSV: a path or a bundled map name"),
     ("policy", "clamp", "outside the map's grid: clamp, linear or error"),
-    ("background", "off", "background slide tests: off, thread or process"),
+    ("background", "off", "background slide tests: off, thread, process or inline"),
     ("case", "appalachia", "case the background slide tests run on"),
 )
 STATE_VALUES = (tuple(n for n, _, _ in INPUTS) + tuple(n for n, _, _ in OUTPUTS)
