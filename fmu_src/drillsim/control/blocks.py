@@ -753,6 +753,18 @@ class ToolFaceController:
         s["sample_valid"] = 0.0
         return 0.0
 
+    def _begin_move(self, theta: float, angle: float) -> None:
+        """Start a move of ``angle`` [rad] from the measured angle ``theta`` [rad]."""
+        s = self._s
+        s["target"] = theta + angle
+        s["move_theta0"] = theta
+        s["moves"] += 1.0
+        s["move_start"] = s["clock"]
+        s["corrections"] = 0.0
+        s["sample_valid"] = 0.0
+        s["settle_time"] = math.inf
+        self._start_profile(theta)
+
     def _start_profile(self, theta: float) -> None:
         s = self._s
         s["mode"] = _PROFILE
@@ -834,14 +846,7 @@ class ToolFaceController:
             if s["clock"] < s["orient_time"] - 1e-9:
                 return 0.0  # no MWD decision while the sequence is under way
             s["orient"] = _ORIENT_COUNTER
-            s["target"] = theta + s["orient_angle"]
-            s["move_theta0"] = theta
-            s["moves"] += 1.0
-            s["move_start"] = s["clock"]
-            s["corrections"] = 0.0
-            s["sample_valid"] = 0.0
-            s["settle_time"] = math.inf
-            self._start_profile(theta)
+            self._begin_move(theta, s["orient_angle"])
         elif s["mode"] == _IDLE:
             if not (s["sample_valid"] and not math.isnan(s["mwd"])):
                 return 0.0
@@ -856,14 +861,7 @@ class ToolFaceController:
                     s["orient"], s["orient_delay"] = _ORIENT_MOVE, delay
                     s["orient_sp"] = sp
                     move *= self.orient_overdrive
-            s["target"] = theta + move
-            s["move_theta0"] = theta
-            s["moves"] += 1.0
-            s["move_start"] = s["clock"]
-            s["corrections"] = 0.0
-            s["sample_valid"] = 0.0
-            s["settle_time"] = math.inf
-            self._start_profile(theta)
+            self._begin_move(theta, move)
 
         if s["clock"] - s["move_start"] > self.move_timeout_s:
             return self._end_move(theta)
