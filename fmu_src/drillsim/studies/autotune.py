@@ -377,8 +377,9 @@ def study_autotune(folder: Path, ctx: Any, stands: int | None = None) -> Any:
         + f"°, rotate the rest at {plan.rotate_rop_ft_per_h:g} ft/h); true open-hole friction "
         + " → ".join(f"{mu:g}" for _, _, mu in true_zones(case, plan))
         + " along the hole, unknown to the controllers; MWD every "
-        f"{case.value('mwd', 'update_period_s'):g} s. Tunings: auto (estimator + τ-map tuner "
-        "every stand), once (the same at the first stand), analytical (Eq. 57), operator.",
+        f"{case.value('mwd', 'update_period_s'):g} s. Tunings: auto (estimator, and at every "
+        "stand a slide test on the updated model scaling the τ map), once (the same at the "
+        "first stand), analytical (Eq. 57), operator.",
         "The auto-tuned controller follows the plant as friction and depth grow; a tuning left "
         "from the top of the lateral, the analytical τ and the operators' τ do not.",
         obs, checks, [png],
