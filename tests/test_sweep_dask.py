@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
 import shutil
@@ -84,16 +85,44 @@ def _stop(proc: subprocess.Popen) -> None:
     proc.wait(timeout=30)
 
 
+def start_scheduler(cwd: Path, timeout: float = 30.0) -> tuple[subprocess.Popen, str]:
+    """A scheduler on a port the OS picks, and its address (read from its scheduler file): no
+    port picked here and bound later, which another process, e.g. a test on another
+    pytest-xdist worker, could take in between."""
+    info = cwd / "scheduler.json"
+    proc = subprocess.Popen([*DASK, "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                             "--scheduler-file", str(info)], cwd=cwd, env=_env(),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        try:
+            address = json.loads(info.read_text(encoding="utf-8"))["address"]
+            _wait_port(int(address.rsplit(":", 1)[1]))
+            return proc, address
+        except (OSError, ValueError, KeyError):
+            assert proc.poll() is None, "the scheduler ended"
+            time.sleep(0.2)
+    _stop(proc)
+    raise AssertionError("the scheduler wrote no address")
+
+
+def _exactly_workers(address: str, n: int, timeout: float = 30.0) -> None:
+    """Wait until the scheduler has exactly ``n`` workers (killed ones of an earlier test
+    gone), or fail saying how many it has."""
+    from distributed import Client
+
+    with Client(address, timeout="10s") as client:
+        t_end = time.monotonic() + timeout
+        while (have := len(client.nthreads())) != n and time.monotonic() < t_end:
+            time.sleep(0.2)
+    assert have == n, f"{have} workers on the scheduler, expected this test's {n}"
+
+
 @pytest.fixture(scope="module")
 def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    port = _free_port()
-    cwd = tmp_path_factory.mktemp("scheduler")
-    proc = subprocess.Popen([*DASK, "--host", "127.0.0.1", "--port", str(port),
-                             "--no-dashboard"], cwd=cwd, env=_env(),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc, address = start_scheduler(tmp_path_factory.mktemp("scheduler"))
     try:
-        _wait_port(port)
-        yield f"tcp://127.0.0.1:{port}"
+        yield address
     finally:
         _stop(proc)
 
@@ -268,6 +297,7 @@ def test_killing_every_worker_ends_the_sweep_with_rows_saved(
     workers = start_workers(scheduler, 2, worker_dir, hide=None)
     try:
         _workers_joined(scheduler, 2)
+        _exactly_workers(scheduler, 2)
         args = ["sweep", "string1_step", "--md-ft", "2000:5000:250", "--method", "speed",
                 "--scheduler", scheduler, "-o", str(out), "--quiet"]
         proc = subprocess.Popen([sys.executable, "-m", "drillsim", *args], cwd=client_dir,
@@ -286,7 +316,13 @@ def test_killing_every_worker_ends_the_sweep_with_rows_saved(
         for w in workers:
             w.send_signal(signal.SIGKILL)
         killed = time.monotonic()
-        _, err = proc.communicate(timeout=60)
+        try:
+            _, err = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
+            pytest.fail(f"the sweep still ran 60 s after every worker was killed "
+                        f"({len(_rows(out))} rows saved); its stderr: {err[-3000:]}")
         took = time.monotonic() - killed
     finally:
         for w in workers:
@@ -307,14 +343,9 @@ def test_losing_the_scheduler_ends_the_sweep_with_rows_saved(
         tmp_path_factory: pytest.TempPathFactory) -> None:
     client_dir = tmp_path_factory.mktemp("client_lost")
     out = client_dir / "s.csv"
-    port = _free_port()
-    sched = subprocess.Popen([*DASK, "--host", "127.0.0.1", "--port", str(port),
-                              "--no-dashboard"], cwd=client_dir, env=_env(),
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    address = f"tcp://127.0.0.1:{port}"
+    sched, address = start_scheduler(client_dir)
     workers: list[subprocess.Popen] = []
     try:
-        _wait_port(port)
         workers = start_workers(address, 1, client_dir, hide=None)
         _workers_joined(address, 1)
         args = ["sweep", "string1_step", "--md-ft", "2000:5000:250", "--method", "speed",
