@@ -84,7 +84,9 @@ def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any
                                  "mwd_update_period": mwd["update_period_s"],
                                  "plant_gain": ctl["tool_face_plant_gain"],
                                  "phase_margin": ctl["tool_face_phase_margin_deg"],
-                                 "predictor": ctl["tool_face_law"] == "predictor"}
+                                 "predictor": ctl["tool_face_law"] == "predictor",
+                                 "orient_overdrive": ctl["tool_face_orient_overdrive"],
+                                 "orient_threshold": ctl["tool_face_orient_threshold_deg"]}
     for key, name in (("tool_face_gain", "gain"), ("tool_face_settle_factor", "settle_factor")):
         if ctl[key] is not None:
             tool_face[name] = ctl[key]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import textwrap
 from pathlib import Path
 
@@ -29,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # source runs in the fmpy subprocess.
 PLANT_SRC = r'''
 import math
+import sys
 from collections import deque
 
 def simulate(step, setpoint, *, K, td, tau, dt, n, period, latency):
@@ -393,3 +395,24 @@ def test_fmu_takes_the_parameters_and_is_the_python_law(tool_face_fmu, tmp_path)
                                    lambda t: 100.0, **FMU_RUN)] != u_ref  # it did shape
     # the replay from the serialized state, fed the original run's inputs: its commands
     assert res["replay"] == u_ref[k_save:k_back]
+
+
+def test_build_fmu_defaults_carry_the_cases_orient_keys(tmp_path):
+    """``build_fmu.py --case`` bakes the case's shaped-move keys into ToolFaceController's
+    defaults, as it does its law and MWD timing."""
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root))
+    try:
+        import build_fmu as bf
+    finally:
+        sys.path.remove(str(root))
+    case = tmp_path / "shaped.toml"
+    text = (root / "fmu_src" / "drillsim" / "examples" / "cases"
+            / "drill_lateral_autotune.toml").read_text(encoding="utf-8")
+    case.write_text(text.replace("tool_face_orient_overdrive = 1",
+                                 "tool_face_orient_overdrive = 2.5\n"
+                                 "tool_face_orient_threshold_deg = 45"), encoding="utf-8")
+    tool_face = bf.default_parameters(str(case))["ToolFaceController"]
+    assert (tool_face["orient_overdrive"], tool_face["orient_threshold"]) == (2.5, 45.0)
+    plain = bf.default_parameters("appalachia")["ToolFaceController"]
+    assert (plain["orient_overdrive"], plain["orient_threshold"]) == (1.0, 30.0)
