@@ -573,15 +573,17 @@ class ToolFaceController:
         hand = {"gain": gain, "settle_factor": settle_factor}
         law.update({k: v for k, v in hand.items() if v is not None})
         ctl = cls(**law)
-        ctl.design = design
-        if hasattr(design, "orient_overdrive"):  # the orienting keywords actually in force
-            ctl.design = dataclasses.replace(design, orient_overdrive=ctl.orient_overdrive,
-                                             orient_threshold_deg=ctl.orient_threshold_deg)
+        ctl.design = ctl._with_orient(design) if hasattr(design, "orient_overdrive") else design
         ctl._redesign = {"mwd_period_s": design.mwd_period_s,
                          "mwd_latency_s": design.mwd_latency_s,
                          "phase_margin_deg": design.target_phase_margin_deg,
                          "law": "predictor" if design.predictor else "wait", **hand}
         return ctl
+
+    def _with_orient(self, design: Any) -> Any:
+        """``design`` (a ToolFaceDesign) with the orienting keywords actually in force."""
+        return dataclasses.replace(design, orient_overdrive=self.orient_overdrive,
+                                   orient_threshold_deg=self.orient_threshold_deg)
 
     @property
     def memory_s(self) -> float:
@@ -618,8 +620,7 @@ class ToolFaceController:
         self.plant_gain, self.dead_time_s, self.time_constant_s = k, td, tau
         self.gain, self.settle_factor = float(gain), float(factor)
         if design is not None:  # the shaped orienting move is not designed: it stays
-            self.design = dataclasses.replace(design, orient_overdrive=self.orient_overdrive,
-                                              orient_threshold_deg=self.orient_threshold_deg)
+            self.design = self._with_orient(design)
         self.retunes += 1
         s = self._s
         if s["mode"] == _IDLE:
@@ -693,15 +694,20 @@ class ToolFaceController:
             "corrections": 0.0,
             "moves": 0.0,
             **self._no_orient(),
-            "orient_sp": math.nan,
-            "orient_end": -math.inf,
+            **self._no_orient_history(),
         }
         self._pending: list[list[float]] = []
 
     @staticmethod
     def _no_orient() -> dict[str, float]:
+        """No shaped sequence under way."""
         return {"orient": _ORIENT_NONE, "orient_delay": 0.0, "orient_time": math.nan,
                 "orient_angle": 0.0, "orient_mid": math.nan}
+
+    @staticmethod
+    def _no_orient_history() -> dict[str, float]:
+        """No shaped sequence so far (the set point and end of the last one)."""
+        return {"orient_sp": math.nan, "orient_end": -math.inf}
 
     def _may_shape(self, sp: float) -> bool:
         """Not the residual of the last shaped sequence: a new set point (by more than the
@@ -712,11 +718,11 @@ class ToolFaceController:
                 or s["clock"] - s["orient_end"] > self.memory_s)
 
     def _move_time_s(self, angle_rad: float) -> float:
-        """Duration of the speed profile turning ``angle_rad`` [s] (trapezoid/triangle)."""
-        x, v, a = abs(angle_rad), self.max_speed, self.acceleration
-        if x >= v * v / a:
-            return x / v + v / a
-        return 2.0 * math.sqrt(x / a)
+        """Duration of this controller's speed profile turning ``angle_rad`` [s]."""
+        from drillsim.control.toolface_design import move_time_s
+
+        return move_time_s(math.degrees(angle_rad), self.max_speed / RPM,
+                           self.acceleration / RPM)
 
     def orient_delay_s(self, move_rad: float) -> float:
         """Time from move 1's midpoint to the counter-move's of a shaped orienting move of
@@ -911,6 +917,6 @@ class ToolFaceController:
             self.settle_factor = d["settle_factor"]
             self.retunes = int(design.get("retunes", 0))
         self._s = {k: float(state[k]) for k in self._KEYS}
-        blank = {**self._no_orient(), "orient_sp": math.nan, "orient_end": -math.inf}
+        blank = {**self._no_orient(), **self._no_orient_history()}
         self._s.update({k: float(state.get(k, v)) for k, v in blank.items()})
         self._pending = [[float(t), float(a)] for t, a in state.get("pending", [])]
