@@ -72,21 +72,15 @@ def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any
     from drillsim.case import load_case
     from drillsim.control.runner import case_schedule
     from drillsim.control.tuning import tune_rig
+    from drillsim.fmi.ssp import tool_face_parameters
     from drillsim.physics.simulator import Simulation
 
     case = load_case(case_name)
     case_schedule(case)  # the Schedule FMU's default table must load too
     sim = Simulation(case)
     tn = tune_rig(sim.model, sim.static_hook_load_n)
-    mwd = case.values["mwd"]
     ctl = case.values["controllers"]
-    tool_face: dict[str, Any] = {"mwd_latency": mwd["latency_s"],
-                                 "mwd_update_period": mwd["update_period_s"],
-                                 "plant_gain": ctl["tool_face_plant_gain"],
-                                 "phase_margin": ctl["tool_face_phase_margin_deg"],
-                                 "predictor": ctl["tool_face_law"] == "predictor",
-                                 "orient_overdrive": ctl["tool_face_orient_overdrive"],
-                                 "orient_threshold": ctl["tool_face_orient_threshold_deg"]}
+    tool_face: dict[str, Any] = tool_face_parameters(case)
     for key, name in (("tool_face_gain", "gain"), ("tool_face_settle_factor", "settle_factor")):
         if ctl[key] is not None:
             tool_face[name] = ctl[key]

@@ -731,6 +731,19 @@ def rig_parameters(case_name: str) -> dict[str, Value]:
     }
 
 
+def tool_face_parameters(case: Any) -> dict[str, Value]:
+    """ToolFaceController.fmu's parameters from a Case's ``[mwd]`` and ``[controllers]``:
+    MWD timing, plant gain, phase margin, law and shaped orienting move (T_d, τ and the
+    hand overrides are each caller's)."""
+    mwd, ctl = case.values["mwd"], case.values["controllers"]
+    return {"mwd_latency": mwd["latency_s"], "mwd_update_period": mwd["update_period_s"],
+            "plant_gain": ctl["tool_face_plant_gain"],
+            "phase_margin": ctl["tool_face_phase_margin_deg"],
+            "predictor": ctl["tool_face_law"] == "predictor",
+            "orient_overdrive": ctl["tool_face_orient_overdrive"],
+            "orient_threshold": ctl["tool_face_orient_threshold_deg"]}
+
+
 def tool_face_timing(case_name: str) -> tuple[float, float]:
     """Dead time and time constant [s] for the tool-face controller of a case: the case's
     ``controllers.tool_face_dead_time_s``/``tool_face_time_constant_s`` when given, else
@@ -852,17 +865,7 @@ def _write_standard_systems(fmus: Path, out: Path, step: float, plants: _Plants
         "Schedule.table": case_name,
         "ToolFaceController.dead_time": dead_time,
         "ToolFaceController.time_constant": time_constant,
-        "ToolFaceController.mwd_latency": case.values["mwd"]["latency_s"],
-        "ToolFaceController.mwd_update_period": case.values["mwd"]["update_period_s"],
-        "ToolFaceController.plant_gain": case.values["controllers"]["tool_face_plant_gain"],
-        "ToolFaceController.phase_margin":
-            case.values["controllers"]["tool_face_phase_margin_deg"],
-        "ToolFaceController.predictor":
-            case.values["controllers"]["tool_face_law"] == "predictor",
-        "ToolFaceController.orient_overdrive":
-            case.values["controllers"]["tool_face_orient_overdrive"],
-        "ToolFaceController.orient_threshold":
-            case.values["controllers"]["tool_face_orient_threshold_deg"],
+        **{f"ToolFaceController.{k}": v for k, v in tool_face_parameters(case).items()},
         # no tuner in these systems: the retune inputs are held at 0 ("keep the design")
         **{f"ToolFaceController.{k}": 0.0
            for k in ("plant_gain_in", "dead_time_in", "time_constant_in")},
@@ -912,7 +915,7 @@ def _lateral_system(fmus: Path, out: Path, step: float, plants: _Plants) -> Path
         table = Path(tmp) / "drill_lateral_autotune_stand.csv"
         Schedule(["time_s", "rop_ft_per_h", "top_drive_rpm", "flow_gpm", "tool_face_deg"],
                  rows).to_csv(table)
-        mwd, ctl = case.values["mwd"], case.values["controllers"]
+        mwd = case.values["mwd"]
         settings = TunerSettings(prior_mu_open=plan.prior_friction_open_hole,
                                  default_rop_m_s=plan.slide_rop_ft_per_h * FT / 3600.0)
         first, _ = ToolFaceTuner("appalachia_slide", settings).lookup(
@@ -922,15 +925,10 @@ def _lateral_system(fmus: Path, out: Path, step: float, plants: _Plants) -> Path
             **plants.parameters(LATERAL_CASE),
             "HoistPI.kp": bit_damper_n_s_per_m(model, plan.flow_gpm * GPM), "HoistPI.ti": 1.0,
             "Schedule.table": f"resources/{table.name}",
-            "ToolFaceController.plant_gain": first["plant_gain"],
+            **{f"ToolFaceController.{k}": v for k, v in tool_face_parameters(case).items()},
+            "ToolFaceController.plant_gain": first["plant_gain"],  # the map's, not the case's
             "ToolFaceController.dead_time": first["dead_time_s"],
             "ToolFaceController.time_constant": first["time_constant_s"],
-            "ToolFaceController.mwd_latency": mwd["latency_s"],
-            "ToolFaceController.mwd_update_period": mwd["update_period_s"],
-            "ToolFaceController.phase_margin": ctl["tool_face_phase_margin_deg"],
-            "ToolFaceController.predictor": ctl["tool_face_law"] == "predictor",
-            "ToolFaceController.orient_overdrive": ctl["tool_face_orient_overdrive"],
-            "ToolFaceController.orient_threshold": ctl["tool_face_orient_threshold_deg"],
             "DrillString.mwd_update_period": mwd["update_period_s"],
             "DrillString.mwd_latency": mwd["latency_s"],
             "FrictionEstimator.case": LATERAL_PRIOR_CASE,
