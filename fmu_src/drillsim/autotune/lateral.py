@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -376,11 +376,14 @@ class LateralLoop:
         return self.case.with_overrides(over)
 
     def _design(self, plant: FopdtPlant) -> ToolFaceDesign:
+        """The case's design for ``plant``, with the case's shaped orienting move."""
         ctl, mwd = self.case.values["controllers"], self.case.values["mwd"]
-        return design_tool_face(plant, mwd_period_s=mwd["update_period_s"],
-                                mwd_latency_s=mwd["latency_s"],
-                                phase_margin_deg=ctl["tool_face_phase_margin_deg"],
-                                law=ctl["tool_face_law"])
+        design = design_tool_face(plant, mwd_period_s=mwd["update_period_s"],
+                                  mwd_latency_s=mwd["latency_s"],
+                                  phase_margin_deg=ctl["tool_face_phase_margin_deg"],
+                                  law=ctl["tool_face_law"])
+        return replace(design, orient_overdrive=float(ctl["tool_face_orient_overdrive"]),
+                       orient_threshold_deg=float(ctl["tool_face_orient_threshold_deg"]))
 
     def _apply(self, plant: FopdtPlant) -> None:
         """Redesign the lateral's one tool-face controller in place (its ``retune``)."""
@@ -412,11 +415,7 @@ class LateralLoop:
             loop = ClosedLoop(case_k)
             if self.controller is None:  # designed like ClosedLoop's, redesignable (retune)
                 self.design = self._design(plant_now)
-                tf = self.case.values["controllers"]  # + the case's shaped orienting move
-                self.controller = ToolFaceController.from_design(
-                    self.design, orient_overdrive=tf["tool_face_orient_overdrive"],
-                    orient_threshold_deg=tf["tool_face_orient_threshold_deg"])
-                self.design = self.controller.design
+                self.controller = ToolFaceController.from_design(self.design)
             loop.tool_face = self.controller  # the SCADA's controller, kept across stands
             clock_t0 = t_total
             cost = {"est": 0.0, "tune": 0.0}
