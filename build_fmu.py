@@ -72,7 +72,7 @@ def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any
     from drillsim.case import load_case
     from drillsim.control.runner import case_schedule
     from drillsim.control.tuning import tune_rig
-    from drillsim.fmi.ssp import tool_face_parameters
+    from drillsim.fmi.ssp import hoist_limit_parameters, tool_face_parameters
     from drillsim.physics.simulator import Simulation
 
     case = load_case(case_name)
@@ -92,7 +92,8 @@ def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any
         # internal_step, mwd_* and tool_face_offset stay unset: they follow the case chosen
         "DrillString": {"case": case_name},
         "HoistPI": {"kp": tn.hoist_kp, "ti": tn.hoist_ti_s,
-                    "hook_load_bias": tn.hook_load_bias_n, "max_hook_load": tn.max_hook_load_n},
+                    "hook_load_bias": tn.hook_load_bias_n, "max_hook_load": tn.max_hook_load_n,
+                    **hoist_limit_parameters(sim.model)},
         "TopDrivePI": {"kp": tn.top_drive_kp, "ti": tn.top_drive_ti_s,
                        "torque_limit": tn.torque_limit_nm},
         "ToolFaceController": tool_face,

@@ -105,6 +105,8 @@ _BASE_UNITS: dict[str, dict[str, float]] = {
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
     "N/m": {"kg": 1, "s": -2},
+    "m/s/N": {"kg": -1, "s": 1},
+    "N/Pa": {"m": 2},
     "kg": {"kg": 1},
     "kg.m2": {"kg": 1, "m": 2},
     "1": {},

@@ -248,8 +248,11 @@ def test_controller_ports(fmu_dir: Path) -> None:
     from fmpy import read_model_description
 
     ports = {
-        "HoistPI": ({"block_velocity_setpoint": "m/s", "block_velocity": "m/s"},
-                    {"hook_load": "N"}, {"kp", "ti", "hook_load_bias", "max_hook_load"}),
+        "HoistPI": ({"block_velocity_setpoint": "m/s", "block_velocity": "m/s", "wob": "N",
+                     "motor_differential_pressure": "Pa"},
+                    {"hook_load": "N"}, {"kp", "ti", "hook_load_bias", "max_hook_load",
+                                         "max_wob", "max_motor_differential_pressure",
+                                         "limit_kp", "limit_ti", "wob_per_pressure"}),
         "TopDrivePI": ({"top_drive_speed_setpoint": "rad/s", "top_drive_speed": "rad/s"},
                        {"top_drive_torque": "N.m"}, {"kp", "ti", "torque_limit"}),
         "ToolFaceController": (
@@ -362,6 +365,27 @@ CONTROLLER_SCRIPTS = {
         result({"first": first, "out": f.get("hook_load"),
                 "expected": 5e5 - 1000.0 * (0.1 + 0.1 * 0.01 / 2.0)})
     """,
+    "HoistPI_limits": """
+        import math
+        p = {"kp": 1000.0, "ti": 2.0, "hook_load_bias": 5e5, "max_hook_load": 1e6,
+             "max_wob": 0.0, "max_motor_differential_pressure": 3e6, "limit_kp": 2e-6,
+             "limit_ti": 5.0, "wob_per_pressure": 0.02}
+        f = Fmu(PATH.replace("HoistPI_limits", "HoistPI"), p)
+        from drillsim.control.blocks import DrillingLimits, HoistPI  # the FMU's own copy
+        law = HoistPI(1000.0, 2.0, hook_load_bias_n=5e5, max_hook_load_n=1e6)
+        free = HoistPI(1000.0, 2.0, hook_load_bias_n=5e5, max_hook_load_n=1e6)
+        lim = DrillingLimits(math.inf, 3e6, 2e-6, 5.0, 0.02)
+        out, expected, unlimited = [], [], []
+        for k, dp in enumerate([1e6, 3.5e6, 4e6, 3.2e6, 2e6, 1e6]):  # over the limit, back
+            for name, value in (("block_velocity_setpoint", 0.01), ("block_velocity", 0.008),
+                                ("wob", 5e4), ("motor_differential_pressure", dp)):
+                f.set(name, value)
+            f.step(0.1)
+            out.append(f.get("hook_load"))
+            expected.append(law.step(lim.step(0.01, 5e4, dp, 0.1), 0.008, 0.1))
+            unlimited.append(free.step(0.01, 0.008, 0.1))
+        result({"first": 5e5, "out": out, "expected": expected, "unlimited": unlimited})
+    """,
     "TopDrivePI": """
         f = Fmu(PATH, {"kp": 5000.0, "ti": 0.8, "torque_limit": 4e4})
         first = f.get("top_drive_torque")
@@ -414,9 +438,12 @@ def test_controller_from_another_folder(fmu_dir: Path, tmp_path: Path, name: str
         assert res["first"] == 0.0
         assert res["out"] > 0.0 and res["moving"] is True
         assert res["off"] == 0.0
-    else:
+    else:  # HoistPI_limits: the autodriller's limits, step for step the law's
         assert res["out"] == pytest.approx(res["expected"], rel=1e-12)
-        assert res["first"] == (5e5 if name == "HoistPI" else 0.0)
+        if name == "HoistPI_limits":  # below the limit as the plain PI, over it not
+            assert res["out"][0] == res["unlimited"][0]
+            assert res["out"][1] > res["unlimited"][1]  # a slower set point: more hook load
+        assert res["first"] == (5e5 if name.startswith("HoistPI") else 0.0)
 
 
 # --------------------------------------------------------------------------- closed loop

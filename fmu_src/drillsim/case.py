@@ -119,6 +119,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "top_drive_bandwidth_rad_s": Key(5.0, NUM, 0.01, 500, "top-drive PI bandwidth"),
         "hoist_kp": Key(None, NUM, 0, 1e12, "override the tuned draw-works kp [N/(m/s)]"),
         "hoist_ti_s": Key(None, NUM, 0, 1e6, "override the tuned draw-works Ti", lo_open=True),
+        "max_wob_lbf": Key(None, NUM, 0, 1e7, "autodriller WOB limit on the block-speed set "
+                           "point (absent: off)", lo_open=True),
+        "max_motor_differential_psi": Key(None, NUM, 0, 1e5, "autodriller motor-ΔP limit, the "
+                                          "stall guard (absent: off)", lo_open=True),
+        "limit_bandwidth_rad_s": Key(0.2, NUM, 0.001, 10, "bandwidth of the autodriller's "
+                                     "limit loops (on the string's axial stiffness)"),
         "top_drive_kp": Key(None, NUM, 0, 1e12, "override the tuned top-drive kp [N·m/(rad/s)]"),
         "top_drive_ti_s": Key(None, NUM, 0, 1e6, "override the tuned top-drive Ti", lo_open=True),
         "tool_face_dead_time_s": Key(None, NUM, 0, 1e4, "tool-face controller T_d"),

@@ -9,6 +9,8 @@ the first call: the step the output will be held for).
 Blocks (docs/bring_your_own_controller.md):
 
 - :class:`HoistPI`: block-velocity set point and measurement [m/s, + downward] → hook load [N].
+- :class:`DrillingLimits`: the autodriller's WOB and motor-ΔP limits, overriding the
+  block-velocity set point before it reaches :class:`HoistPI`.
 - :class:`TopDrivePI`: top-drive speed set point and measurement [rad/s] → torque [N·m].
 - :class:`ToolFaceController`: tool-face set point and the late, sampled MWD tool face [deg],
   plus the top-drive angle [rad] → top-drive speed set point [rad/s]. Its law is designed
@@ -32,8 +34,10 @@ from drillsim.units import DEG, RPM
 __all__ = [
     "DEFAULT_HOIST_BANDWIDTH_RAD_S",
     "DEFAULT_TOP_DRIVE_BANDWIDTH_RAD_S",
+    "DrillingLimits",
     "TI_BANDWIDTH_FACTOR",
     "HoistPI",
+    "limit_gains",
     "PIController",
     "ToolFaceController",
     "TopDrivePI",
@@ -267,6 +271,97 @@ class HoistPI(_RigPI):
     def max_hook_load_n(self) -> float:
         """Upper hook-load limit [N]."""
         return self._pi.out_max
+
+
+class DrillingLimits:
+    """The autodriller's limits on the block-velocity set point [m/s, + downward]: a WOB limit
+    and a motor differential-pressure limit (the stall guard), min-selected with the set point.
+
+    Each limit is a PI on its margin in WOB terms, ``e = W_max − W`` or
+    ``e = (ΔP_max − ΔP)·wob_per_pa`` [N] (``wob_per_pa``: the WOB that makes one Pa of motor
+    ΔP on bottom), with one shared integral ``v_i`` (velocity form)::
+
+        v_x = v_i + kp·(e_x + e_x·dt/ti),   v_cmd = min(v_set, v_x of the tighter limit)
+
+    While no limit binds, ``v_i`` tracks ``v_set`` (no windup, a bumpless take-over); while one
+    binds, ``v_i`` integrates its margin, so the held limit has no offset. The plant the
+    limit loop sees is the string's axial stiffness k between block and bit, dW/dt = k·v on a
+    stalled bit: gains by pole placement on it (:func:`limit_gains`). A limit of ``inf`` is
+    off. ``binding``: the limit that set the last command ("", "wob", "differential_pressure").
+    State: ``{"integral_m_s": v_i}`` (inf: tracking).
+    """
+
+    def __init__(self, max_wob_n: float = math.inf, max_differential_pa: float = math.inf,
+                 kp_m_s_per_n: float = 1.0e-6, ti_s: float = 8.0,
+                 wob_per_pa: float = 1.0) -> None:
+        self.max_wob_n = _positive(max_wob_n, "max_wob_n", allow_inf=True)
+        self.max_differential_pa = _positive(max_differential_pa, "max_differential_pa",
+                                             allow_inf=True)
+        self.kp_m_s_per_n = _positive(kp_m_s_per_n, "kp_m_s_per_n")
+        self.ti_s = _positive(ti_s, "ti_s")
+        self.wob_per_pa = _positive(wob_per_pa, "wob_per_pa")
+        self.integral_m_s = math.inf
+        self.binding = ""
+
+    @property
+    def enabled(self) -> bool:
+        """True when either limit is set."""
+        return math.isfinite(self.max_wob_n) or math.isfinite(self.max_differential_pa)
+
+    def step(self, setpoint_m_s: float, wob_n: float, differential_pa: float,
+             dt_s: float) -> float:
+        """Advance by ``dt_s`` [s]; the block-velocity command [m/s, + downward]."""
+        v_set = _finite(setpoint_m_s, "block_velocity_setpoint")
+        wob = _finite(wob_n, "wob")
+        dp = _finite(differential_pa, "motor_differential_pressure")
+        dt = _dt(dt_s)
+        margins = []
+        if math.isfinite(self.max_wob_n):
+            margins.append(("wob", self.max_wob_n - wob))
+        if math.isfinite(self.max_differential_pa):
+            margins.append(("differential_pressure",
+                            (self.max_differential_pa - dp) * self.wob_per_pa))
+        base = self.integral_m_s if math.isfinite(self.integral_m_s) else v_set
+        best, name, margin = v_set, "", 0.0
+        for which, e in margins:
+            v = base + self.kp_m_s_per_n * e * (1.0 + dt / self.ti_s)
+            if v < best:
+                best, name, margin = v, which, e
+        self.binding = name
+        if not name:
+            self.integral_m_s = math.inf  # tracking the set point
+            return v_set
+        self.integral_m_s = base + self.kp_m_s_per_n * margin * dt / self.ti_s
+        return best
+
+    def reset(self) -> None:
+        """Back to tracking the set point."""
+        self.integral_m_s = math.inf
+        self.binding = ""
+
+    def get_state(self) -> dict[str, float]:
+        """``{"integral_m_s": v_i}`` (inf while tracking)."""
+        return {"integral_m_s": self.integral_m_s}
+
+    def set_state(self, state: Mapping[str, float]) -> None:
+        """Restore a state from :meth:`get_state`."""
+        if "integral_m_s" not in state:
+            raise DrillsimError("state lacks integral_m_s", where="DrillingLimits.set_state")
+        v = float(state["integral_m_s"])
+        if math.isnan(v) or v == -math.inf:
+            raise DrillsimError(f"integral_m_s must be a number or inf, got {v!r}",
+                                where="DrillingLimits.set_state")
+        self.integral_m_s = v
+
+
+def limit_gains(axial_stiffness_n_per_m: float, bandwidth_rad_s: float
+                ) -> tuple[float, float]:
+    """:class:`DrillingLimits` gains ``(kp [m/s per N], ti [s])`` for a string of axial
+    stiffness k between block and bit: the plant W/v = k/s (a stalled bit), pole placement as
+    :func:`tune_rigid_body_pi` with M = 1/k (double closed-loop pole at −ω/2). A drilling bit
+    adds damping (the pole k/D_bit, D_bit = dWOB/dROP)."""
+    k = _positive(axial_stiffness_n_per_m, "axial_stiffness_n_per_m")
+    return tune_rigid_body_pi(1.0 / k, bandwidth_rad_s)
 
 
 class TopDrivePI(_RigPI):

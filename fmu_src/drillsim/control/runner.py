@@ -17,7 +17,7 @@ from drillsim.control.blocks import HoistPI, ToolFaceController, TopDrivePI
 from drillsim.control.rocking import TorqueRocking, case_rocking
 from drillsim.control.schedule import TOOL_FACE_ACTIVE, Schedule
 from drillsim.control.toolface_design import ToolFaceDesign, design_from_case
-from drillsim.control.tuning import RigTuning, tune_rig
+from drillsim.control.tuning import RigTuning, tune_limits, tune_rig
 from drillsim.physics.model import build_model
 from drillsim.physics.simulator import Simulation
 from drillsim.physics.telemetry import MwdTelemetry
@@ -63,6 +63,8 @@ class ClosedLoop:
         tn = self.tuning
         self.hoist = HoistPI(tn.hoist_kp, tn.hoist_ti_s, hook_load_bias_n=tn.hook_load_bias_n,
                              max_hook_load_n=tn.max_hook_load_n)
+        limits = tune_limits(self.sim.model)  # the autodriller's WOB / motor-ΔP limits
+        self.limits = limits.block() if limits.enabled else None
         self.top_drive = TopDrivePI(tn.top_drive_kp, tn.top_drive_ti_s,
                                     torque_limit_nm=tn.torque_limit_nm)
         mwd = case.values["mwd"]
@@ -111,8 +113,10 @@ class ClosedLoop:
                                                 active=bool(sp[TOOL_FACE_ACTIVE]))
             if self.rocking is not None:
                 speed_sp = self.rocking.step(speed_sp, out["top_drive_angle"], h)
-            inputs["hook_load"] = self.hoist.step(sp["block_velocity_setpoint"],
-                                                  out["block_velocity"], h)
+            v_sp = sp["block_velocity_setpoint"]
+            if self.limits is not None:
+                v_sp = self.limits.step(v_sp, out["wob"], out["motor_differential_pressure"], h)
+            inputs["hook_load"] = self.hoist.step(v_sp, out["block_velocity"], h)
             inputs["top_drive_torque"] = self.top_drive.step(speed_sp, out["top_drive_speed"], h)
             inputs["pump_flow"] = sp["pump_flow"]
             out = sim.step(inputs["hook_load"], inputs["top_drive_torque"], inputs["pump_flow"], h)

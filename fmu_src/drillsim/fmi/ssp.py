@@ -642,6 +642,8 @@ RIG_CONNECTIONS = (
     ("Schedule", "block_velocity_setpoint", "HoistPI", "block_velocity_setpoint"),
     ("DrillString", "block_velocity", "HoistPI", "block_velocity"),
     ("HoistPI", "hook_load", "DrillString", "hook_load"),
+    ("DrillString", "wob", "HoistPI", "wob"),
+    ("DrillString", "motor_differential_pressure", "HoistPI", "motor_differential_pressure"),
     ("DrillString", "top_drive_speed", "TopDrivePI", "top_drive_speed"),
     ("TopDrivePI", "top_drive_torque", "DrillString", "top_drive_torque"),
     ("Schedule", "pump_flow", "DrillString", "pump_flow"),
@@ -725,10 +727,24 @@ def rig_parameters(case_name: str) -> dict[str, Value]:
         "HoistPI.ti": tn.hoist_ti_s,
         "HoistPI.hook_load_bias": tn.hook_load_bias_n,
         "HoistPI.max_hook_load": tn.max_hook_load_n,
+        **{f"HoistPI.{k}": v for k, v in hoist_limit_parameters(model).items()},
         "TopDrivePI.kp": tn.top_drive_kp,
         "TopDrivePI.ti": tn.top_drive_ti_s,
         "TopDrivePI.torque_limit": tn.torque_limit_nm,
     }
+
+
+def hoist_limit_parameters(model: Any) -> dict[str, Value]:
+    """HoistPI.fmu's autodriller limits (0: off) and their gains for a Model's case
+    (:func:`drillsim.control.tuning.tune_limits`)."""
+    from drillsim.control.tuning import tune_limits
+
+    tn = tune_limits(model)
+    return {"max_wob": tn.max_wob_n if math.isfinite(tn.max_wob_n) else 0.0,
+            "max_motor_differential_pressure": (tn.max_differential_pa
+                                                if math.isfinite(tn.max_differential_pa)
+                                                else 0.0),
+            "limit_kp": tn.kp_m_s_per_n, "limit_ti": tn.ti_s, "wob_per_pressure": tn.wob_per_pa}
 
 
 def tool_face_parameters(case: Any) -> dict[str, Value]:
