@@ -21,6 +21,9 @@ the designed values (and read back as them), a positive value overrides the desi
 ``orient_overdrive`` (A, default 1 = off) and ``orient_threshold`` [deg] give the predictor law
 its shaped orienting move (an error above the threshold: A·gain·error now, a counter-move of
 (A−1)/A of it τ·ln(A/(A−1)) later; no decision in between; the wait law ignores them).
+``reactive_gain`` [deg/Pa] (default 0 = off) with the input ``motor_differential_pressure``
+[Pa, the DrillString's output] gives the predictor law its reactive-torque feedforward (the
+tool-face turn the measured ΔP is still to bring, a first-order lag of ``time_constant``).
 
 Retune inputs ``plant_gain_in`` [-], ``dead_time_in`` [s], ``time_constant_in`` [s] (e.g. from
 ToolFaceTuner.fmu's ``plant_gain``, ``dead_time``, ``time_constant``): 0 (their start value) means
@@ -49,6 +52,8 @@ INPUTS = (
                                   "false)"),
     ("tool_face_mwd", "deg", "tool face reported by the MWD"),
     ("top_drive_angle", "rad", "measured top-drive angle, unwrapped"),
+    ("motor_differential_pressure", "Pa", "motor differential pressure (the reactive-torque "
+                                          "feedforward; unused while reactive_gain is 0)"),
 )
 NAN_OK = ("tool_face_setpoint", "tool_face_mwd")
 # retune input -> (keyword of ToolFaceController.retune, attribute of the law)
@@ -88,6 +93,9 @@ PARAMETERS = (
      "counter-move tau*ln(A/(A-1)) later turns back (A-1)/A of it; >= 1, 1: off"),
     ("orient_threshold", "deg", 30.0, "orient_threshold_deg", 1.0,
      "tool-face error above which the orienting move is shaped"),
+    ("reactive_gain", "deg/Pa", 0.0, "reactive_gain_deg_per_pa", 1.0,
+     "reactive-torque feedforward (predictor law): tool-face turn per Pa of motor "
+     "differential pressure once settled, negative (left); 0: off"),
 )
 #: relative change of a retune input that redesigns the law
 RETUNE_TOLERANCE = ("retune_tolerance", "1", 0.01,
@@ -189,7 +197,8 @@ class ToolFaceController(common.SlaveBasics, Fmi2Slave):
         try:
             self.top_drive_speed_setpoint = self._ctrl.step(
                 float(self.tool_face_setpoint), float(self.tool_face_mwd),
-                float(self.top_drive_angle), step_size, active=bool(self.tool_face_active))
+                float(self.top_drive_angle), step_size, active=bool(self.tool_face_active),
+                motor_differential_pa=float(self.motor_differential_pressure))
         except Exception:
             if state is not None:  # a refused step changes nothing, the retune neither
                 self._ctrl.set_state(state)

@@ -107,6 +107,7 @@ _BASE_UNITS: dict[str, dict[str, float]] = {
     "N/m": {"kg": 1, "s": -2},
     "m/s/N": {"kg": -1, "s": 1},
     "N/Pa": {"m": 2},
+    "deg/Pa": {"rad": 1, "kg": -1, "m": 1, "s": 2},
     "kg": {"kg": 1},
     "kg.m2": {"kg": 1, "m": 2},
     "1": {},
@@ -119,7 +120,7 @@ def _unit_factors() -> tuple[dict[str, float], dict[str, dict[str, float]]]:
     """BaseUnit factors and DisplayUnit factors (display = factor · SI), from drillsim.units."""
     from drillsim.units import DEG, FT, FT_PER_H, FTLBF, GPM, LBF, PSI, RPM
 
-    base_factor = {"deg": DEG}
+    base_factor = {"deg": DEG, "deg/Pa": DEG}
     display = {
         "N": {"lbf": 1.0 / LBF, "klbf": 1.0 / (1000.0 * LBF)},
         "N.m": {"ft.lbf": 1.0 / FTLBF},
@@ -131,6 +132,7 @@ def _unit_factors() -> tuple[dict[str, float], dict[str, dict[str, float]]]:
         "Pa": {"psi": 1.0 / PSI},
         "m3/s": {"gpm": 1.0 / GPM},
         "deg": {"deg": 1.0},
+        "deg/Pa": {"deg/psi": PSI},
     }
     return base_factor, display
 
@@ -147,6 +149,7 @@ DEFAULT_DISPLAY_UNIT = {
     "Pa": "psi",
     "m3/s": "gpm",
     "deg": "deg",
+    "deg/Pa": "deg/psi",
 }
 
 

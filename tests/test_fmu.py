@@ -258,10 +258,10 @@ def test_controller_ports(fmu_dir: Path) -> None:
         "ToolFaceController": (
             {"tool_face_setpoint": "deg", "tool_face_mwd": "deg", "top_drive_angle": "rad",
              "tool_face_active": None, "plant_gain_in": "1", "dead_time_in": "s",
-             "time_constant_in": "s"},
+             "time_constant_in": "s", "motor_differential_pressure": "Pa"},
             {"top_drive_speed_setpoint": "rad/s", "moving": None, "retunes": None},
             {"dead_time", "time_constant", "gain", "deadband", "mwd_latency",
-             "retune_tolerance"}),
+             "retune_tolerance", "reactive_gain"}),
         "ToolFaceTuner": (
             {"bit_depth": "m", "hole_depth": "m", "rop_setpoint": "m/s", "mu_open": "1",
              "mu_cased": "1", "mu_open_sd": "1", "mu_cased_sd": "1", "sliding": None},
@@ -386,6 +386,29 @@ CONTROLLER_SCRIPTS = {
             unlimited.append(free.step(0.01, 0.008, 0.1))
         result({"first": 5e5, "out": out, "expected": expected, "unlimited": unlimited})
     """,
+    "ToolFaceController_reactive": """
+        p = {"dead_time": 20.0, "time_constant": 100.0, "mwd_latency": 5.0,
+             "mwd_update_period": 20.0, "reactive_gain": -1.45e-5}
+        f = Fmu(PATH.replace("ToolFaceController_reactive", "ToolFaceController"), p)
+        from drillsim.control.blocks import ToolFaceController  # the FMU's own copy
+        from drillsim.control.toolface_design import FopdtPlant, design_tool_face
+        design = design_tool_face(FopdtPlant(20.0, 100.0, 1.0), mwd_period_s=20.0,
+                                  mwd_latency_s=5.0)
+        law = ToolFaceController.from_design(design, reactive_gain_deg_per_pa=-1.45e-5)
+        blind = ToolFaceController.from_design(design)
+        out, expected, unfed = [], [], []
+        for k in range(300):  # 30 s: ΔP 2 MPa from 1 s, one MWD sample (value 0) at 25 s
+            mwd = 0.0 if k >= 250 else float("nan")
+            dp = 2.0e6 if k >= 10 else 0.0
+            for name, value in (("tool_face_setpoint", 0.0), ("tool_face_mwd", mwd),
+                                ("top_drive_angle", 0.0), ("motor_differential_pressure", dp)):
+                f.set(name, value)
+            f.step(0.1)
+            out.append(f.get("top_drive_speed_setpoint"))
+            expected.append(law.step(0.0, mwd, 0.0, 0.1, motor_differential_pa=dp))
+            unfed.append(blind.step(0.0, mwd, 0.0, 0.1))
+        result({"first": 0.0, "out": out, "expected": expected, "unfed": unfed})
+    """,
     "TopDrivePI": """
         f = Fmu(PATH, {"kp": 5000.0, "ti": 0.8, "torque_limit": 4e4})
         first = f.get("top_drive_torque")
@@ -440,6 +463,8 @@ def test_controller_from_another_folder(fmu_dir: Path, tmp_path: Path, name: str
         assert res["off"] == 0.0
     else:  # HoistPI_limits: the autodriller's limits, step for step the law's
         assert res["out"] == pytest.approx(res["expected"], rel=1e-12)
+        if name == "ToolFaceController_reactive":  # at the sample it turns right at once
+            assert max(res["out"]) > 0.0 and max(map(abs, res["unfed"])) == 0.0
         if name == "HoistPI_limits":  # below the limit as the plain PI, over it not
             assert res["out"][0] == res["unlimited"][0]
             assert res["out"][1] > res["unlimited"][1]  # a slower set point: more hook load

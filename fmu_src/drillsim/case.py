@@ -143,6 +143,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                           "predictor law: overdrive A (1: off)"),
         "tool_face_orient_threshold_deg": Key(30.0, NUM, 0, 180, "shape the orienting move "
                                               "only for a tool-face error above this"),
+        "tool_face_reactive_feedforward": Key(False, bool, doc="predictor law: feed the motor "
+                                              "ΔP forward as the reactive torque's coming "
+                                              "tool-face turn (docs/tool_face_control.md)"),
     },
     "mwd": {
         "update_period_s": Key(20.0, NUM, 0, 1e4, "tool-face update period", lo_open=True),

@@ -461,6 +461,7 @@ _ORIENT_WAIT = 2.0  # move 1 done, waiting for the counter-move's start
 _ORIENT_COUNTER = 3.0  # the counter-move under way
 
 _STILL_TIME_S = 0.5  # the top drive counts as stopped after this long below settled speed
+_REACTIVE_KEEP_S = 0.1  # the reactive model's history is kept at this spacing
 MAX_TOOL_FACE_GAIN = 10.0  # largest tool-face gain (fraction of the error turned per move)
 
 
@@ -610,6 +611,7 @@ class ToolFaceController:
         plant_gain: float = 1.0,
         orient_overdrive: float = 1.0,
         orient_threshold_deg: float = 30.0,
+        reactive_gain_deg_per_pa: float = 0.0,
     ) -> None:
         def nonneg(v: float, name: str) -> float:
             x = _finite(v, name)
@@ -652,6 +654,8 @@ class ToolFaceController:
                                 f"{orient_overdrive!r}", where="orient_overdrive")
         self.orient_overdrive = a
         self.orient_threshold_deg = nonneg(orient_threshold_deg, "orient_threshold_deg")
+        self.reactive_gain_deg_per_pa = _finite(reactive_gain_deg_per_pa,
+                                                "reactive_gain_deg_per_pa")
         self.design: Any = None  # the ToolFaceDesign of from_design / the last retune
         self._redesign: dict[str, Any] | None = None  # how from_design designed it
         self.retunes = 0
@@ -676,9 +680,23 @@ class ToolFaceController:
         return ctl
 
     def _with_orient(self, design: Any) -> Any:
-        """``design`` (a ToolFaceDesign) with the orienting keywords actually in force."""
+        """``design`` (a ToolFaceDesign) with the orienting and reactive keywords actually
+        in force."""
         return dataclasses.replace(design, orient_overdrive=self.orient_overdrive,
-                                   orient_threshold_deg=self.orient_threshold_deg)
+                                   orient_threshold_deg=self.orient_threshold_deg,
+                                   reactive_gain_deg_per_pa=self.reactive_gain_deg_per_pa)
+
+    def set_reactive_gain(self, gain_deg_per_pa: float) -> None:
+        """A new reactive-torque gain K_r [deg/Pa] (the string changed, e.g. a stand
+        longer); the modelled twist rescales with it (0: feedforward off)."""
+        k = _finite(gain_deg_per_pa, "reactive_gain_deg_per_pa")
+        old = self.reactive_gain_deg_per_pa
+        scale = k / old if old != 0.0 else 0.0
+        self._s["reactive"] *= scale
+        self._reactive_history = [[t, r * scale] for t, r in self._reactive_history]
+        self.reactive_gain_deg_per_pa = k
+        if self.design is not None:
+            self.design = self._with_orient(self.design)
 
     @property
     def memory_s(self) -> float:
@@ -757,7 +775,54 @@ class ToolFaceController:
                 keep.append([t_i, angle])
                 pending_deg += math.degrees(angle) * left
         self._pending = keep
-        return s["mwd"] + self.plant_gain * pending_deg
+        return s["mwd"] + self.plant_gain * pending_deg + self.reactive_pending_deg()
+
+    def reactive_pending_deg(self) -> float:
+        """What the reactive torque will still turn the tool face after the MWD sample (the
+        predictor's feedforward) [deg]: ``K_r·ΔP_now − r(t_s)``, the reactive model's final
+        value for the ΔP measured now less its value at the sample time; 0 when off."""
+        s = self._s
+        if not self.predictor or self.reactive_gain_deg_per_pa == 0.0 or math.isnan(
+                s["reactive_input"]):
+            return 0.0
+        return (self.reactive_gain_deg_per_pa * s["reactive_input"]
+                - self._reactive_at(s["sample_time"]))
+
+    def _reactive_at(self, t_s: float) -> float:
+        """The reactive model's walk at time ``t_s`` [deg] (linear between kept points)."""
+        h = self._reactive_history
+        if not h or t_s >= h[-1][0]:
+            return self._s["reactive"]
+        if t_s <= h[0][0]:
+            return h[0][1]
+        for (t0, r0), (t1, r1) in zip(h[:-1], h[1:], strict=True):
+            if t0 <= t_s <= t1:
+                return r0 + (r1 - r0) * (t_s - t0) / (t1 - t0) if t1 > t0 else r1
+        return self._s["reactive"]
+
+    def _advance_reactive(self, differential_pa: float, dt: float) -> None:
+        """The reactive model, a first-order lag of τ on ``K_r·ΔP`` (no dead time: the
+        torque acts beside the tool face); kept every 0.1 s for :attr:`mwd_latency_s`."""
+        s = self._s
+        if self.reactive_gain_deg_per_pa == 0.0 or math.isnan(differential_pa):
+            return
+        s["reactive_input"] = differential_pa
+        final = self.reactive_gain_deg_per_pa * differential_pa
+        tau = self.time_constant_s
+        s["reactive"] = final if tau <= 0.0 else (
+            final + (s["reactive"] - final) * math.exp(-dt / tau))
+        h = self._reactive_history
+        if not h or s["clock"] - h[-1][0] >= _REACTIVE_KEEP_S - 1e-9:
+            h.append([s["clock"], s["reactive"]])
+        horizon = s["clock"] - self.mwd_latency_s - 2.0 * _REACTIVE_KEEP_S
+        while len(h) > 2 and h[1][0] < horizon:
+            h.pop(0)
+
+    def release_twist(self) -> None:
+        """The string's torque was released (a connection in the slips): the reactive model
+        restarts from no twist, no ΔP."""
+        self._s.update(self._no_reactive())
+        self._reactive_history = []
 
     @property
     def moving(self) -> bool:
@@ -790,8 +855,15 @@ class ToolFaceController:
             "moves": 0.0,
             **self._no_orient(),
             **self._no_orient_history(),
+            **self._no_reactive(),
         }
         self._pending: list[list[float]] = []
+        self._reactive_history: list[list[float]] = []
+
+    @staticmethod
+    def _no_reactive() -> dict[str, float]:
+        """No reactive twist modelled, no ΔP seen."""
+        return {"reactive": 0.0, "reactive_input": math.nan}
 
     @staticmethod
     def _no_orient() -> dict[str, float]:
@@ -903,6 +975,7 @@ class ToolFaceController:
         dt_s: float,
         new_sample: bool | None = None,
         active: bool = True,
+        motor_differential_pa: float = math.nan,
     ) -> float:
         """Advance by ``dt_s`` [s]; return the top-drive speed set point [rad/s, clockwise +].
 
@@ -918,7 +991,12 @@ class ToolFaceController:
         mwd = float(tool_face_mwd_deg)
         if math.isinf(sp) or math.isinf(mwd):
             raise DrillsimError("tool faces must be finite or NaN", where="tool_face")
+        dp = float(motor_differential_pa)
+        if math.isinf(dp):
+            raise DrillsimError("the motor differential pressure must be finite or NaN",
+                                where="motor_differential_pressure")
         s["clock"] += dt
+        self._advance_reactive(dp, dt)
         theta_prev = theta if math.isnan(s["theta_prev"]) else s["theta_prev"]
         s["theta_prev"] = theta
 
@@ -992,6 +1070,7 @@ class ToolFaceController:
         """The full internal state: floats (may hold NaN/inf), ``pending`` (a list) and
         ``design`` (the active model and law, a dict of floats)."""
         return {**self._s, "pending": [list(m) for m in self._pending],
+                "reactive_history": [list(m) for m in self._reactive_history],
                 "design": self._design_state()}
 
     def set_state(self, state: Mapping[str, float]) -> None:
@@ -1012,6 +1091,8 @@ class ToolFaceController:
             self.settle_factor = d["settle_factor"]
             self.retunes = int(design.get("retunes", 0))
         self._s = {k: float(state[k]) for k in self._KEYS}
-        blank = {**self._no_orient(), **self._no_orient_history()}
+        blank = {**self._no_orient(), **self._no_orient_history(), **self._no_reactive()}
         self._s.update({k: float(state.get(k, v)) for k, v in blank.items()})
         self._pending = [[float(t), float(a)] for t, a in state.get("pending", [])]
+        self._reactive_history = [[float(t), float(r)]
+                                  for t, r in state.get("reactive_history", [])]

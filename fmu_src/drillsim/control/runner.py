@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from drillsim.case import Case
 from drillsim.control.blocks import HoistPI, ToolFaceController, TopDrivePI
 from drillsim.control.rocking import TorqueRocking, case_rocking
 from drillsim.control.schedule import TOOL_FACE_ACTIVE, Schedule
 from drillsim.control.toolface_design import ToolFaceDesign, design_from_case
-from drillsim.control.tuning import RigTuning, tune_limits, tune_rig
+from drillsim.control.tuning import RigTuning, reactive_gain_deg_per_pa, tune_limits, tune_rig
 from drillsim.physics.model import build_model
 from drillsim.physics.simulator import Simulation
 from drillsim.physics.telemetry import MwdTelemetry
@@ -74,6 +74,10 @@ class ClosedLoop:
         self.tool_face_design: ToolFaceDesign | None = None
         if "tool_face_deg" in self.schedule.columns:
             self.tool_face_design = design_from_case(case)
+            if case.value("controllers", "tool_face_reactive_feedforward"):
+                self.tool_face_design = replace(
+                    self.tool_face_design,
+                    reactive_gain_deg_per_pa=reactive_gain_deg_per_pa(self.sim.model))
             self.tool_face = ToolFaceController.from_design(self.tool_face_design)
         # torque rocking between the tool-face controller and the top-drive PI ([rocking])
         self.rocking: TorqueRocking | None = case_rocking(case)
@@ -110,7 +114,9 @@ class ClosedLoop:
                 speed_sp += self.tool_face.step(sp["tool_face_setpoint"], mwd_deg,
                                                 angle, h,
                                                 new_sample=self.telemetry.new_sample,
-                                                active=bool(sp[TOOL_FACE_ACTIVE]))
+                                                active=bool(sp[TOOL_FACE_ACTIVE]),
+                                                motor_differential_pa=out[
+                                                    "motor_differential_pressure"])
             if self.rocking is not None:
                 speed_sp = self.rocking.step(speed_sp, out["top_drive_angle"], h)
             v_sp = sp["block_velocity_setpoint"]

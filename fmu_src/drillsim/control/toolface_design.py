@@ -246,6 +246,9 @@ class ToolFaceDesign:
     orient_overdrive: float = 1.0
     #: ... and the tool-face error above which it shapes [deg]
     orient_threshold_deg: float = 30.0
+    #: reactive-torque feedforward of the predictor: tool face per Pa of motor ΔP once
+    #: settled, K_r [deg/Pa] (0: off; :func:`drillsim.control.tuning.reactive_gain_deg_per_pa`)
+    reactive_gain_deg_per_pa: float = 0.0
 
     @property
     def wait_s(self) -> float:
@@ -273,7 +276,8 @@ class ToolFaceDesign:
                 "gain": self.gain, "settle_factor": self.settle_factor,
                 "mwd_latency_s": self.mwd_latency_s, "predictor": self.predictor,
                 "plant_gain": self.plant.gain, "orient_overdrive": self.orient_overdrive,
-                "orient_threshold_deg": self.orient_threshold_deg}
+                "orient_threshold_deg": self.orient_threshold_deg,
+                "reactive_gain_deg_per_pa": self.reactive_gain_deg_per_pa}
 
     def summary(self) -> dict[str, Any]:
         return {"law": "predictor" if self.predictor else "wait",

@@ -126,3 +126,16 @@ def tune_limits(model: Model) -> LimitTuning:
               3.0 * model.motor.torque_per_pa / (model.bit_aggressiveness * model.bit_diameter_m))
     return LimitTuning(math.inf if wob is None else wob * LBF,
                        math.inf if dp is None else dp * PSI, kp, ti, per_pa)
+
+
+def reactive_gain_deg_per_pa(model: Model) -> float:
+    """Tool-face turn per Pa of motor differential pressure once settled, K_r [deg/Pa, − left]:
+    the stator's reactive torque c_T·ΔP (counter-clockwise) over the string's torsional
+    compliance Σ L/(G·J) from the top drive (held) to the motor housing. Sliding, the friction
+    torque is viscous (it vanishes once the twist has settled), so the settled twist is the
+    elastic one. 0 without a motor."""
+    if model.motor is None:
+        return 0.0
+    g_mod = model.case.values["string"]["shear_modulus_psi"] * PSI
+    compliance = float(np.sum(model.mesh.elem_length_m / (g_mod * model.mesh.elem_polar_m4)))
+    return -math.degrees(model.motor.torque_per_pa * compliance)

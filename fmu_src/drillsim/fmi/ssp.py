@@ -660,6 +660,8 @@ TOOL_FACE_CONNECTIONS = (
     ("Schedule", "tool_face_active", "ToolFaceController", "tool_face_active"),
     ("DrillString", "tool_face_mwd", "ToolFaceController", "tool_face_mwd"),
     ("DrillString", "top_drive_angle", "ToolFaceController", "top_drive_angle"),
+    ("DrillString", "motor_differential_pressure", "ToolFaceController",
+     "motor_differential_pressure"),
     ("ToolFaceController", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
 )
 #: The slide: the bundled case ``slide_lateral`` (sliding on bottom at 60 ft/h with the motor,
@@ -749,10 +751,17 @@ def hoist_limit_parameters(model: Any) -> dict[str, Value]:
 
 def tool_face_parameters(case: Any) -> dict[str, Value]:
     """ToolFaceController.fmu's parameters from a Case's ``[mwd]`` and ``[controllers]``:
-    MWD timing, plant gain, phase margin, law and shaped orienting move (T_d, τ and the
-    hand overrides are each caller's)."""
+    MWD timing, plant gain, phase margin, law, shaped orienting move and the reactive-torque
+    feedforward's gain for the case's string (T_d, τ and the hand overrides are each
+    caller's)."""
+    from drillsim.control.tuning import reactive_gain_deg_per_pa
+    from drillsim.physics.model import build_model
+
     mwd, ctl = case.values["mwd"], case.values["controllers"]
+    reactive = (reactive_gain_deg_per_pa(build_model(case))
+                if ctl["tool_face_reactive_feedforward"] else 0.0)
     return {"mwd_latency": mwd["latency_s"], "mwd_update_period": mwd["update_period_s"],
+            "reactive_gain": reactive,
             "plant_gain": ctl["tool_face_plant_gain"],
             "phase_margin": ctl["tool_face_phase_margin_deg"],
             "predictor": ctl["tool_face_law"] == "predictor",
