@@ -529,6 +529,16 @@ class ToolFaceController:
     overshoot of up to half the error with a model τ 2× too long; these small errors are
     the holding corrections (reactive-torque drift), the large ones the orienting moves.
 
+    **Reactive-torque feedforward** (predictor law, ``reactive_gain_deg_per_pa`` K_r ≠ 0,
+    the motor's differential pressure passed to :meth:`step`). On bottom the stator's
+    reactive torque turns the tool face left, by K_r·ΔP once the twist has settled. The
+    controller models that walk as a first-order lag of τ on K_r·ΔP (no dead time: the torque
+    acts beside the tool face), r(t). The prediction adds what the pressure measured now is
+    still to bring after the sample, ``K_r·ΔP − r(t_s)``, so the law turns against a walk
+    the MWD cannot show yet (docs/tool_face_control.md). :meth:`release_twist` restarts the
+    model (a connection releases the string's torque); :meth:`set_reactive_gain` follows a
+    longer string. K_r = 0 (the default) is the law without it, bit for bit.
+
     ``active=False`` or a NaN set point disables control (output 0, any move abandoned); a
     NaN MWD value means "no sample yet". Output is 0 whenever no move is under way.
 
@@ -566,7 +576,9 @@ class ToolFaceController:
     counter-move's start) [s], orient_angle [rad], orient_mid (move 1's profile midpoint,
     NaN until its profile ended) [s], orient_sp (set point of the last shaped decision
     [deg], NaN none), orient_end (when that sequence ended) [s]; a state without them
-    restores as "no sequence".
+    restores as "no sequence". Reactive feedforward: reactive (r [deg]), reactive_input (the
+    last ΔP [Pa], NaN none) and ``reactive_history`` (r every 0.1 s over the MWD latency, a
+    list of [t s, r deg]); a state without them restores as "no twist".
     """
 
     _KEYS = (
