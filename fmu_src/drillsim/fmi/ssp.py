@@ -655,13 +655,15 @@ ROTARY_CONNECTIONS = (
 )
 #: Tool-face loop: set point (and its on/off Boolean) and MWD tool face →
 #: ToolFaceController → TopDrivePI.
+#: The motor ΔP to the tool-face controller (its reactive-torque feedforward).
+REACTIVE_CONNECTION = ("DrillString", "motor_differential_pressure", "ToolFaceController",
+                       "motor_differential_pressure")
 TOOL_FACE_CONNECTIONS = (
     ("Schedule", "tool_face_setpoint", "ToolFaceController", "tool_face_setpoint"),
     ("Schedule", "tool_face_active", "ToolFaceController", "tool_face_active"),
     ("DrillString", "tool_face_mwd", "ToolFaceController", "tool_face_mwd"),
     ("DrillString", "top_drive_angle", "ToolFaceController", "top_drive_angle"),
-    ("DrillString", "motor_differential_pressure", "ToolFaceController",
-     "motor_differential_pressure"),
+    REACTIVE_CONNECTION,
     ("ToolFaceController", "top_drive_speed_setpoint", "TopDrivePI", "top_drive_speed_setpoint"),
 )
 #: The slide: the bundled case ``slide_lateral`` (sliding on bottom at 60 ft/h with the motor,
@@ -674,6 +676,7 @@ ROCKING_CONNECTIONS = (
     ("Schedule", "tool_face_setpoint", "ToolFaceController", "tool_face_setpoint"),
     ("Schedule", "tool_face_active", "ToolFaceController", "tool_face_active"),
     ("DrillString", "tool_face_mwd", "ToolFaceController", "tool_face_mwd"),
+    REACTIVE_CONNECTION,
     ("TorqueRocking", "centre_angle", "ToolFaceController", "top_drive_angle"),
     ("ToolFaceController", "top_drive_speed_setpoint", "TorqueRocking",
      "top_drive_speed_setpoint_in"),
