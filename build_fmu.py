@@ -80,7 +80,7 @@ def default_parameters(case_name: str = DEFAULT_CASE) -> dict[str, dict[str, Any
     sim = Simulation(case)
     tn = tune_rig(sim.model, sim.static_hook_load_n)
     ctl = case.values["controllers"]
-    tool_face: dict[str, Any] = tool_face_parameters(case)
+    tool_face: dict[str, Any] = tool_face_parameters(case, sim.model)
     for key, name in (("tool_face_gain", "gain"), ("tool_face_settle_factor", "settle_factor")):
         if ctl[key] is not None:
             tool_face[name] = ctl[key]

@@ -64,7 +64,7 @@ class ClosedLoop:
         self.hoist = HoistPI(tn.hoist_kp, tn.hoist_ti_s, hook_load_bias_n=tn.hook_load_bias_n,
                              max_hook_load_n=tn.max_hook_load_n)
         limits = tune_limits(self.sim.model)  # the autodriller's WOB / motor-ΔP limits
-        self.limits = limits.block() if limits.enabled else None
+        self.limits = limits if limits.enabled else None
         self.top_drive = TopDrivePI(tn.top_drive_kp, tn.top_drive_ti_s,
                                     torque_limit_nm=tn.torque_limit_nm)
         mwd = case.values["mwd"]

@@ -84,38 +84,23 @@ def bit_damper_n_s_per_m(model: Model, flow_m3_s: float) -> float:
         omega * model.bit_aggressiveness * model.bit_diameter_m)
 
 
-
-@dataclass(frozen=True)
-class LimitTuning:
-    """:class:`~drillsim.control.blocks.DrillingLimits` of a case (SI): the limits (inf: off)
-    and the gains for its string and bit."""
-
-    max_wob_n: float
-    max_differential_pa: float
-    kp_m_s_per_n: float
-    ti_s: float
-    wob_per_pa: float
-
-    @property
-    def enabled(self) -> bool:
-        return math.isfinite(self.max_wob_n) or math.isfinite(self.max_differential_pa)
-
-    def block(self) -> DrillingLimits:
-        return DrillingLimits(self.max_wob_n, self.max_differential_pa, self.kp_m_s_per_n,
-                              self.ti_s, self.wob_per_pa)
+def _series_compliance(model: Model, modulus_key: str, section: np.ndarray) -> float:
+    """Σ L/(modulus·section) over the string's elements, top drive to bit ([1/N] axial with
+    the area, [1/(N·m)] torsion with the polar moment)."""
+    modulus = model.case.values["string"][modulus_key] * PSI
+    return float(np.sum(model.mesh.elem_length_m / (modulus * section)))
 
 
 def axial_stiffness_n_per_m(model: Model) -> float:
     """Block-to-bit axial stiffness of the string, 1/Σ L/(E·A) [N/m]."""
-    e_mod = model.case.values["string"]["youngs_modulus_psi"] * PSI
-    return 1.0 / float(np.sum(model.mesh.elem_length_m / (e_mod * model.mesh.elem_area_m2)))
+    return 1.0 / _series_compliance(model, "youngs_modulus_psi", model.mesh.elem_area_m2)
 
 
-def tune_limits(model: Model) -> LimitTuning:
-    """The autodriller limits of a case's ``[controllers]`` with their gains: pole placement
-    at ``limit_bandwidth_rad_s`` on the string's axial stiffness (:func:`limit_gains`);
-    ``wob_per_pa`` = 3·(motor torque per Pa)/(μ_b·D_b) (TOB = μ_b·WOB·D_b/3), 1 without a
-    motor (no ΔP limit allowed then)."""
+def tune_limits(model: Model) -> DrillingLimits:
+    """The autodriller limits of a case's ``[controllers]`` (absent: off, inf), with their
+    gains: pole placement at ``limit_bandwidth_rad_s`` on the string's axial stiffness
+    (:func:`limit_gains`); ``wob_per_pa`` = 3·(motor torque per Pa)/(μ_b·D_b)
+    (TOB = μ_b·WOB·D_b/3), 1 without a motor (no ΔP limit allowed then)."""
     ctl = model.case.values["controllers"]
     wob, dp = ctl["max_wob_lbf"], ctl["max_motor_differential_psi"]
     if dp is not None and model.motor is None:
@@ -124,8 +109,8 @@ def tune_limits(model: Model) -> LimitTuning:
     kp, ti = limit_gains(axial_stiffness_n_per_m(model), ctl["limit_bandwidth_rad_s"])
     per_pa = (1.0 if model.motor is None else
               3.0 * model.motor.torque_per_pa / (model.bit_aggressiveness * model.bit_diameter_m))
-    return LimitTuning(math.inf if wob is None else wob * LBF,
-                       math.inf if dp is None else dp * PSI, kp, ti, per_pa)
+    return DrillingLimits(math.inf if wob is None else wob * LBF,
+                          math.inf if dp is None else dp * PSI, kp, ti, per_pa)
 
 
 def reactive_gain_deg_per_pa(model: Model) -> float:
@@ -136,6 +121,5 @@ def reactive_gain_deg_per_pa(model: Model) -> float:
     elastic one. 0 without a motor."""
     if model.motor is None:
         return 0.0
-    g_mod = model.case.values["string"]["shear_modulus_psi"] * PSI
-    compliance = float(np.sum(model.mesh.elem_length_m / (g_mod * model.mesh.elem_polar_m4)))
+    compliance = _series_compliance(model, "shear_modulus_psi", model.mesh.elem_polar_m4)
     return -math.degrees(model.motor.torque_per_pa * compliance)

@@ -744,24 +744,25 @@ def hoist_limit_parameters(model: Any) -> dict[str, Value]:
     (:func:`drillsim.control.tuning.tune_limits`)."""
     from drillsim.control.tuning import tune_limits
 
-    tn = tune_limits(model)
-    return {"max_wob": tn.max_wob_n if math.isfinite(tn.max_wob_n) else 0.0,
-            "max_motor_differential_pressure": (tn.max_differential_pa
-                                                if math.isfinite(tn.max_differential_pa)
+    lim = tune_limits(model)
+    return {"max_wob": lim.max_wob_n if math.isfinite(lim.max_wob_n) else 0.0,
+            "max_motor_differential_pressure": (lim.max_differential_pa
+                                                if math.isfinite(lim.max_differential_pa)
                                                 else 0.0),
-            "limit_kp": tn.kp_m_s_per_n, "limit_ti": tn.ti_s, "wob_per_pressure": tn.wob_per_pa}
+            "limit_kp": lim.kp_m_s_per_n, "limit_ti": lim.ti_s,
+            "wob_per_pressure": lim.wob_per_pa}
 
 
-def tool_face_parameters(case: Any) -> dict[str, Value]:
+def tool_face_parameters(case: Any, model: Any = None) -> dict[str, Value]:
     """ToolFaceController.fmu's parameters from a Case's ``[mwd]`` and ``[controllers]``:
     MWD timing, plant gain, phase margin, law, shaped orienting move and the reactive-torque
-    feedforward's gain for the case's string (T_d, τ and the hand overrides are each
-    caller's)."""
+    feedforward's gain for the case's string (``model``: the case's Model, when the caller
+    has it; T_d, τ and the hand overrides are each caller's)."""
     from drillsim.control.tuning import reactive_gain_deg_per_pa
     from drillsim.physics.model import build_model
 
     mwd, ctl = case.values["mwd"], case.values["controllers"]
-    reactive = (reactive_gain_deg_per_pa(build_model(case))
+    reactive = (reactive_gain_deg_per_pa(model if model is not None else build_model(case))
                 if ctl["tool_face_reactive_feedforward"] else 0.0)
     return {"mwd_latency": mwd["latency_s"], "mwd_update_period": mwd["update_period_s"],
             "reactive_gain": reactive,
@@ -953,7 +954,8 @@ def _lateral_system(fmus: Path, out: Path, step: float, plants: _Plants) -> Path
             **plants.parameters(LATERAL_CASE),
             "HoistPI.kp": bit_damper_n_s_per_m(model, plan.flow_gpm * GPM), "HoistPI.ti": 1.0,
             "Schedule.table": f"resources/{table.name}",
-            **{f"ToolFaceController.{k}": v for k, v in tool_face_parameters(case).items()},
+            **{f"ToolFaceController.{k}": v
+               for k, v in tool_face_parameters(case, model).items()},
             "ToolFaceController.plant_gain": first["plant_gain"],  # the map's, not the case's
             "ToolFaceController.dead_time": first["dead_time_s"],
             "ToolFaceController.time_constant": first["time_constant_s"],
