@@ -30,7 +30,6 @@ ROOT = Path(__file__).resolve().parents[1]
 # source runs in the fmpy subprocess.
 PLANT_SRC = r'''
 import math
-import sys
 from collections import deque
 
 def simulate(step, setpoint, *, K, td, tau, dt, n, period, latency):
@@ -400,14 +399,13 @@ def test_fmu_takes_the_parameters_and_is_the_python_law(tool_face_fmu, tmp_path)
 def test_build_fmu_defaults_carry_the_cases_orient_keys(tmp_path):
     """``build_fmu.py --case`` bakes the case's shaped-move keys into ToolFaceController's
     defaults, as it does its law and MWD timing."""
-    root = Path(__file__).resolve().parents[1]
-    sys.path.insert(0, str(root))
+    sys.path.insert(0, str(ROOT))
     try:
         import build_fmu as bf
     finally:
-        sys.path.remove(str(root))
+        sys.path.remove(str(ROOT))
     case = tmp_path / "shaped.toml"
-    text = (root / "fmu_src" / "drillsim" / "examples" / "cases"
+    text = (ROOT / "fmu_src" / "drillsim" / "examples" / "cases"
             / "drill_lateral_autotune.toml").read_text(encoding="utf-8")
     case.write_text(text.replace("tool_face_orient_overdrive = 1",
                                  "tool_face_orient_overdrive = 2.5\n"
