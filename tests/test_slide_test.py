@@ -4,6 +4,8 @@ torque μF_N r²/u̇ per contact, so T_d and τ must grow with the friction fact
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from drillsim.analysis.slide_test import slide_step_test
@@ -30,14 +32,18 @@ def test_sliding_tau_and_dead_time_grow_with_open_hole_friction(friction_pair):
         assert r.wob_lbf > 500.0
 
 
-def test_slide_initial_value_is_the_settled_tool_face_at_the_move(friction_pair):
-    """The drift-corrected tool face is 0 at the move by construction; its initial value is
-    taken over the last 10 s of the settle, so it is ~0 and the test is valid. The old rule
-    (mean over the whole settle, start-up transient included) read 11-15 deg here."""
+def test_the_move_alone_ends_in_the_string_turned_as_a_whole(friction_pair):
+    """Nothing holds the string torsionally to the hole but friction that acts on its speed,
+    so a move of the top drive ends with the whole string, bit included, turned by it: K = 1,
+    short of it only by the FOPDT's own tail e^(-(t_obs - T_d)/τ). The reactive-torque walk
+    still going on at the move (a few to tens of degrees here) is removed by the reference
+    run; read off the run with the move alone, K would be short by that walk."""
     for r in friction_pair:
-        assert r.valid and r.identification.initial_settled
-        assert abs(r.identification.initial) < 1.0
-        assert 0.0 < r.tool_face_change_deg <= r.move_deg * 1.02
+        assert r.valid, r.invalid_reason
+        assert r.walk_after_move_deg < -5.0  # there is a walk to remove
+        tail = math.exp(-(600.0 - r.dead_time_s) / r.time_constant_s)
+        assert 1.0 - 2.0 * tail - 0.005 <= r.plant_gain <= 1.005
+        assert abs(r.identification.initial) < 1e-9  # the runs coincide before the move
 
 
 def test_sliding_time_constant_is_far_longer_than_off_bottom(friction_pair):

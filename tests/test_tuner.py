@@ -680,19 +680,27 @@ def test_tool_face_fmu_retune_inputs_at_0_change_nothing(block_fmus, tmp_path):
 
 
 def test_tuner_fmu_runs_and_feeds_the_controller(block_fmus, tmp_path):
-    """ToolFaceTuner.fmu through fmpy: the bundled map's values at a grid point, the filled
-    invalid point, clamped outside; the outputs wired into ToolFaceController.fmu's retune
-    inputs redesign it; a missing map is an error at initialization, never a crash."""
+    """ToolFaceTuner.fmu through fmpy: a map file's values at a grid point, the filled
+    invalid point (the bundled map with one point made invalid), clamped outside; the outputs
+    wired into ToolFaceController.fmu's retune inputs redesign it; a missing map is an error
+    at initialization, never a crash."""
     import json
 
     from test_fmu import run_fmu_script
+
+    bundled = read_map_csv(resolve_map("appalachia_slide"))
+    holed = bundled.raw
+    for q in QUANTITIES:
+        holed.values[q][2, 2, 2] = math.nan  # 8,000 ft / 120 ft/h / μ 0.4: an invalid test
+    map_path = write_map_csv(tmp_path / "holed_map.csv", holed, bundled.meta)
 
     points = [(6500.0, 60.0, 0.3, 0.01), (6500.0, 60.0, 0.3, 0.01), (8000.0, 120.0, 0.4, 0.01),
               (9000.0, 120.0, 0.4, 0.01), (9000.0, 120.0, 0.25, 0.5)]
     code = f"""
         from fmpy.fmi1 import FMICallException
         points, FT, FPH = {json.dumps(points)}, {FT!r}, {FT_PER_H!r}
-        tu = Fmu({str(block_fmus["ToolFaceTuner"])!r}, {{}}, name="tuner")
+        tu = Fmu({str(block_fmus["ToolFaceTuner"])!r}, {{"tau_map": {str(map_path)!r}}},
+                 name="tuner")
         tf = Fmu({str(block_fmus["ToolFaceController"])!r}, {{}}, name="tf")
         before = [tu.get(n) for n in ("plant_gain", "dead_time", "time_constant")]
         out = []
@@ -735,7 +743,7 @@ def test_tuner_fmu_runs_and_feeds_the_controller(block_fmus, tmp_path):
                  "log": LOG}})
     """
     res = run_fmu_script(code, tmp_path)
-    table = read_map_csv(resolve_map("appalachia_slide"))
+    table = read_map_csv(map_path)
     tuner = ToolFaceTuner(table)
     expect = []
     for md, rop, mu, sd in points:
