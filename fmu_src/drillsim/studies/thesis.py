@@ -617,7 +617,8 @@ def study_slide(folder: Path, ctx: Context) -> Report:
         "slide", "Dead time and time constant while sliding (what a slide controller faces)",
         "`drillsim step-test CASE --method slide`: the string slides on bottom at 60 ft/h "
         "with the motor at 400 gpm (draw-works PI tuned to the bit's dWOB/dROP), then the top "
-        "drive turns 90° at 5 rpm; T_d and τ of the tool face (drift before the move removed, "
+        "drive turns 90° at 5 rpm; T_d, τ and K of the tool face (the same slide without the "
+        "move subtracted, so the reactive-torque walk is not counted against the move; "
         "thresholds of `docs/analysis.md`); beside it the viscous estimate c/k, c = Σ μF_N r²/u̇.",
         "T_d and τ grow with MD and with friction (docs/tool_face_control.md: τ grows with MD in "
         "laterals, "
