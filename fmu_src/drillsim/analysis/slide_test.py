@@ -141,15 +141,15 @@ def slide_step_test(case: Case | str, *, rop_ft_per_h: float = 60.0, flow_gpm: f
     if np.max(np.abs(y[before])) > 1e-6:
         invalid = (f"the runs with and without the move differ by "
                    f"{np.max(np.abs(y[before])):.3g} deg before the move at {t_move:g} s")
-    wob_after = np.array([[r["wob_lbf"] for r in rows], [r["wob_lbf"] for r in reference]])
-    if not invalid and np.any(wob_after[:, t > t_move] <= 0.0):
+    wob_lbf = np.array([[r["wob_lbf"] for r in rows], [r["wob_lbf"] for r in reference]])
+    if not invalid and np.any(wob_lbf[:, t > t_move] <= 0.0):
         invalid = "the bit left the bottom after the move (an off-bottom test)"
     tail = t > t[-1] - 20.0
     return SlideStepResult(
         identification=ident, viscous_time_constant_s=c_visc / k_tors, move_deg=move_deg,
         tool_face_change_deg=float(ident.change), drift_deg_per_s=slope,
         walk_after_move_deg=float(tf_ref[-1] - np.interp(t_move, t, tf_ref)),
-        wob_lbf=float(np.mean(wob_after[0, tail])),
+        wob_lbf=float(np.mean(wob_lbf[0, tail])),
         rop_ft_per_h=float(np.mean(np.array([r["rop_ft_per_h"] for r in rows])[tail])),
         bit_depth_ft=bit_depth_ft, simulated_s=float(t[-1]), valid=not invalid,
         invalid_reason=invalid)

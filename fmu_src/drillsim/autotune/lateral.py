@@ -56,7 +56,7 @@ from drillsim.control.blocks import ToolFaceController, wrap_angle_deg
 from drillsim.control.runner import ClosedLoop
 from drillsim.control.schedule import Schedule
 from drillsim.control.toolface_design import FopdtPlant, ToolFaceDesign, design_tool_face
-from drillsim.control.tuning import bit_damper_n_s_per_m, reactive_gain_deg_per_pa
+from drillsim.control.tuning import bit_damper_n_s_per_m
 from drillsim.errors import DrillsimError
 from drillsim.physics.model import build_model
 from drillsim.units import FT, GPM
@@ -418,8 +418,9 @@ class LateralLoop:
                 self.controller = ToolFaceController.from_design(self.design)
             loop.tool_face = self.controller  # the SCADA's controller, kept across stands
             self.controller.release_twist()  # the connection released the string's torque
-            if self.case.value("controllers", "tool_face_reactive_feedforward"):
-                self.controller.set_reactive_gain(reactive_gain_deg_per_pa(loop.sim.model))
+            assert loop.tool_face_design is not None  # the stand schedule has a tool face
+            # K_r of this stand's string, as ClosedLoop derived it from the case (0: off)
+            self.controller.set_reactive_gain(loop.tool_face_design.reactive_gain_deg_per_pa)
             clock_t0 = t_total
             cost = {"est": 0.0, "tune": 0.0}
             info: dict[str, Any] = {}
